@@ -1,0 +1,11 @@
+// bubble_explore._core: the one pybind11 module. Each concept binds itself in its own file
+// (bind_<concept>.cpp); this file only assembles them. Bound names are private and wrapped by the
+// Python modules of bubble_explore, which take and return numpy arrays.
+#include <pybind11/pybind11.h>
+
+#include "bindings.hpp"
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "bubble-explore C++ core (bubble surfaces, terrain, directions, alignment, raycast)";
+    bubble::py::bind_bubble(m);
+}

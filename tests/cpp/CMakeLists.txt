@@ -1,0 +1,10 @@
+# One GoogleTest executable per test file, each discovered by ctest.
+include(BubbleTesting)
+file(GLOB BUBBLE_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
+foreach(source ${BUBBLE_TEST_SOURCES})
+  get_filename_component(name "${source}" NAME_WE)
+  add_executable(${name} "${source}")
+  target_link_libraries(${name} PRIVATE bubble_core GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE BUBBLE_TEST_DATA="${BUBBLE_ROOT}/tests/data")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endforeach()
