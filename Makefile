@@ -59,7 +59,8 @@ build: venv
 	@[ -f $(BUILD)/CMakeCache.txt ] || cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
 	  -DBUILD_TESTING=ON -DBUILD_PYTHON_BINDINGS=ON -DPython_EXECUTABLE=$(VPY) \
 	  -Dpybind11_DIR=$$($(VPY) -m pybind11 --cmakedir)
-	cmake --build $(BUILD) -j $(JOBS)
+	@mkdir -p $(BUILD)
+	flock $(BUILD)/.lock cmake --build $(BUILD) -j $(JOBS)
 
 demo: setup
 	$(VPY) -m bubble_explore.cli demo --out $(ROOT)/demo_out

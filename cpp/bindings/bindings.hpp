@@ -3,5 +3,9 @@
 #include <pybind11/pybind11.h>
 
 namespace bubble::py {
-void bind_bubble(pybind11::module_& m);
+void bind_bubble(pybind11::module_& m);      // bind_bubble.cpp
+void bind_terrain(pybind11::module_& m);     // bind_terrain.cpp
+void bind_directions(pybind11::module_& m);  // bind_directions.cpp
+void bind_alignment(pybind11::module_& m);   // bind_alignment.cpp
+void bind_raycast(pybind11::module_& m);     // bind_raycast.cpp
 }  // namespace bubble::py

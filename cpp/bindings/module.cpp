@@ -8,4 +8,8 @@
 PYBIND11_MODULE(_core, m) {
     m.doc() = "bubble-explore C++ core (bubble surfaces, terrain, directions, alignment, raycast)";
     bubble::py::bind_bubble(m);
+    bubble::py::bind_terrain(m);
+    bubble::py::bind_directions(m);
+    bubble::py::bind_alignment(m);
+    bubble::py::bind_raycast(m);
 }

@@ -1,5 +1,33 @@
-"""bubble-explore: autonomous exploration with bubble space topological maps."""
+"""bubble-explore: autonomous exploration with bubble space topological maps.
+
+The compiled core is ``bubble_explore._core``; the Python modules wrap it with numpy in and out.
+Submodules (``terrain``, ``directions``, ``pose``, ``sim``, ...) load on first use.
+"""
+
+import importlib
 
 from bubble_explore import _core  # noqa: F401  (fails loudly if the core is not built)
 
 __version__ = "0.1.0"
+
+_SUBMODULES = {
+    "bubble",
+    "terrain",
+    "directions",
+    "pose",
+    "topomap",
+    "explorer",
+    "team",
+    "sim",
+    "datasets",
+    "hardware",
+    "metrics",
+    "viz",
+    "config",
+}
+
+
+def __getattr__(name):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"bubble_explore.{name}")
+    raise AttributeError(f"module 'bubble_explore' has no attribute {name!r}")

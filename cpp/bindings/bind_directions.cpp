@@ -1,0 +1,8 @@
+// Bindings for directions.hpp (wrapped by bubble_explore/*.py).
+#include "bindings.hpp"
+
+namespace bubble::py {
+
+void bind_directions(pybind11::module_& m) { (void)m; }
+
+}  // namespace bubble::py

@@ -1,0 +1,3 @@
+from bubble_explore.cli import app
+
+app()
