@@ -1,0 +1,376 @@
+// Local exploration directions (thesis 3.2.1).
+#include "bubble/directions.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace bubble {
+
+namespace {
+
+constexpr double kTwoPi = 2.0 * M_PI;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+[[noreturn]] void Fail(const std::string& what) {
+    throw std::invalid_argument("FindDirections: " + what);
+}
+
+void CheckParams(const DirectionParams& p) {
+    std::ostringstream err;
+    if (!std::isfinite(p.f_h))
+        err << "params.f_h must be finite, got " << p.f_h;
+    else if (!(p.robot_width >= 0.0) || !std::isfinite(p.robot_width))
+        err << "params.robot_width must be finite and >= 0, got " << p.robot_width;
+    else if (!(p.nu_star > 0.0) || !std::isfinite(p.nu_star))
+        err << "params.nu_star must be finite and > 0, got " << p.nu_star;
+    else if (!(p.tau2 >= p.nu_star))
+        err << "params.tau2 must be >= nu_star, got " << p.tau2 << " < " << p.nu_star;
+    else if (!std::isnan(p.open_range) && !(p.open_range > 0.0 && std::isfinite(p.open_range)))
+        err << "params.open_range must be NaN (auto) or finite and > 0, got " << p.open_range;
+    else if (!std::isnan(p.sensor_height) && !std::isfinite(p.sensor_height))
+        err << "params.sensor_height must be NaN (auto) or finite, got " << p.sensor_height;
+    else if (!std::isfinite(p.step_height))
+        err << "params.step_height must be finite, got " << p.step_height;
+    else if (p.connectivity != 4 && p.connectivity != 8)
+        err << "params.connectivity must be 4 or 8, got " << p.connectivity;
+    if (!err.str().empty()) Fail(err.str());
+}
+
+// Union-find over component labels, for merging across the pan seam.
+struct Dsu {
+    std::vector<int> parent;
+    explicit Dsu(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+    int Find(int a) {
+        while (parent[a] != a) a = parent[a] = parent[parent[a]];
+        return a;
+    }
+    void Unite(int a, int b) {
+        a = Find(a);
+        b = Find(b);
+        if (a != b) parent[std::max(a, b)] = std::min(a, b);
+    }
+};
+
+double Median(std::vector<double> v) {
+    const auto mid = v.begin() + static_cast<long>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    return *mid;
+}
+
+}  // namespace
+
+DirectionsResult FindDirections(const BubbleGrid& grid, const Surface& ranges,
+                                const DirectionParams& params,
+                                const std::vector<std::uint8_t>* traversable) {
+    const int nt = grid.n_tilt();
+    const int np = grid.n_pan();
+    if (ranges.rows() != nt || ranges.cols() != np) {
+        std::ostringstream err;
+        err << "ranges must have shape (n_tilt, n_pan) = (" << nt << ", " << np << "), got ("
+            << ranges.rows() << ", " << ranges.cols() << ")";
+        Fail(err.str());
+    }
+    if (traversable != nullptr && static_cast<int>(traversable->size()) != np) {
+        std::ostringstream err;
+        err << "traversable must hold one flag per pan (" << np << "), got " << traversable->size();
+        Fail(err.str());
+    }
+    CheckParams(params);
+    const double pan_step = grid.pan_step();
+    const Eigen::VectorXd tilts = grid.tilts();
+
+    DirectionsResult out;
+    // open_range: what +inf stands for in the statistics and the utility.
+    double max_finite = -kInf;
+    bool any_valid = false;
+    for (int j = 0; j < nt; ++j) {
+        for (int k = 0; k < np; ++k) {
+            const double r = ranges(j, k);
+            if (std::isnan(r)) continue;
+            if (r < 0.0) Fail("ranges must be >= 0 (or NaN / +inf)");
+            any_valid = true;
+            if (std::isfinite(r)) max_finite = std::max(max_finite, r);
+        }
+    }
+    if (!any_valid) Fail("the bubble has no valid cell (all NaN)");
+    out.open_range = !std::isnan(params.open_range) ? params.open_range
+                     : std::isfinite(max_finite)    ? max_finite
+                                                    : 1.0;
+    const double open_range = out.open_range;
+    auto value = [&](double r) { return std::isinf(r) ? open_range : r; };
+
+    // tau_1 = mu + sigma along each parallel over its valid cells.
+    out.tau1 = Eigen::VectorXd::Constant(nt, kNaN);
+    // Sums are taken relative to the parallel's first valid value, so that a constant parallel
+    // gets tau_1 equal to that value exactly (every cell explored).
+    for (int j = 0; j < nt; ++j) {
+        double ref = kNaN, sum = 0.0, sum2 = 0.0;
+        int n = 0;
+        for (int k = 0; k < np; ++k) {
+            const double r = ranges(j, k);
+            if (std::isnan(r)) continue;
+            const double v = value(r);
+            if (n == 0) ref = v;
+            sum += v - ref;
+            sum2 += (v - ref) * (v - ref);
+            ++n;
+        }
+        if (n == 0) continue;
+        const double mean_dev = sum / n;
+        const double var = std::max(0.0, sum2 / n - mean_dev * mean_dev);
+        out.tau1[j] = ref + mean_dev + std::sqrt(var);
+    }
+
+    // Ground model for the blocking rule.
+    out.sensor_height = kNaN;
+    if (params.block_rule == BlockRule::kGroundAware) {
+        if (!std::isnan(params.sensor_height)) {
+            out.sensor_height = params.sensor_height;
+        } else {
+            for (int j = 0; j < nt && std::isnan(out.sensor_height); ++j) {
+                if (!(tilts[j] < -1e-9)) break;
+                std::vector<double> h;
+                for (int k = 0; k < np; ++k) {
+                    const double r = ranges(j, k);
+                    if (std::isfinite(r)) h.push_back(-r * std::sin(tilts[j]));
+                }
+                if (!h.empty()) out.sensor_height = Median(std::move(h));
+            }
+        }
+    }
+    const bool ground_model = !std::isnan(out.sensor_height);
+    const double floor_z = -out.sensor_height + params.step_height;
+
+    // Usable parallels: at or below f_H with a valid cell. nu is measured on the one nearest
+    // f2 = 0 (the horizon), i.e. the highest usable parallel when the scan stops below it.
+    const double tilt_eps = 1e-9;
+    for (int j = 0; j < nt; ++j) {
+        if (tilts[j] > params.f_h + tilt_eps || std::isnan(out.tau1[j])) continue;
+        if (out.horizon_row < 0 || std::abs(tilts[j]) < std::abs(tilts[out.horizon_row]) - tilt_eps)
+            out.horizon_row = j;
+    }
+    const int hr = out.horizon_row;
+
+    // Binarization kappa (3.1).
+    out.explored = Mask::Zero(nt, np);
+    out.blocked = Mask::Zero(nt, np);
+    out.binary = Mask::Zero(nt, np);
+    // Horizontal distance of the obstacle that blocks the horizon cell, per column (flanks).
+    std::vector<double> blocker_dist(np, kNaN);
+    for (int k = 0; k < np; ++k) {
+        double nearest = kInf;       // smallest range of an obstacle cell below the current row
+        double nearest_dist = kNaN;  // its horizontal distance
+        for (int j = 0; j < nt; ++j) {
+            const double r = ranges(j, k);
+            const double t1 = out.tau1[j];
+            const bool accessible = tilts[j] <= params.f_h + tilt_eps && !std::isnan(t1);
+            if (accessible) {
+                if (std::isfinite(r) && r <= t1) out.explored(j, k) = 1;
+                if (nearest < t1) {
+                    out.blocked(j, k) = 1;
+                    if (j == hr) blocker_dist[k] = nearest_dist;
+                }
+                if (!std::isnan(r) && !out.explored(j, k) && !out.blocked(j, k))
+                    out.binary(j, k) = 1;
+            }
+            if (std::isfinite(r) && r < nearest) {
+                const bool obstacle = !ground_model || r * std::sin(tilts[j]) > floor_z;
+                if (obstacle) {
+                    nearest = r;
+                    nearest_dist = r * std::cos(tilts[j]);
+                }
+            }
+        }
+    }
+
+    // Connected components (OpenCV), then merged across the seam between pan n-1 and pan 0.
+    cv::Mat bin(nt, np, CV_8U, out.binary.data());
+    cv::Mat lab;
+    const int n_raw = cv::connectedComponents(bin, lab, params.connectivity, CV_32S);
+    Dsu dsu(n_raw);
+    for (int j = 0; j < nt; ++j) {
+        const int a = lab.at<int>(j, np - 1);
+        if (a == 0) continue;
+        for (int dj = -1; dj <= 1; ++dj) {
+            if (dj != 0 && params.connectivity == 4) continue;
+            const int jj = j + dj;
+            if (jj < 0 || jj >= nt) continue;
+            const int b = lab.at<int>(jj, 0);
+            if (b != 0) dsu.Unite(a, b);
+        }
+    }
+    // Compact labels 1..M in row-major order of first appearance.
+    std::vector<int> remap(n_raw, -1);
+    remap[0] = 0;
+    int m = 0;
+    out.labels = Labels::Zero(nt, np);
+    std::vector<std::vector<int>> cells;  // cell indices j * np + k per component (0-based)
+    for (int j = 0; j < nt; ++j) {
+        const int* row = lab.ptr<int>(j);
+        for (int k = 0; k < np; ++k) {
+            if (row[k] == 0) continue;
+            const int root = dsu.Find(row[k]);
+            if (remap[root] < 0) {
+                remap[root] = ++m;
+                cells.emplace_back();
+            }
+            const int c = remap[root];
+            out.labels(j, k) = c;
+            cells[c - 1].push_back(j * np + k);
+        }
+    }
+    out.num_components = m;
+
+    // Horizontal distance of whatever flanks an opening in column k on the horizon parallel.
+    auto flank_dist = [&](int k) {
+        const double ch = std::cos(tilts[hr]);
+        const double r = ranges(hr, k);
+        if (out.explored(hr, k)) return r * ch;
+        if (out.blocked(hr, k) && std::isfinite(blocker_dist[k])) return blocker_dist[k];
+        return out.tau1[hr] * ch;
+    };
+
+    // Direction u(A), rho(b*) and phi for a set of cells. The circular mean is taken relative to
+    // a reference pan column `ref` that rotates with the world, so that rotating the bubble by k
+    // pan steps rotates u(A) by exactly k steps (ties at half a step round up).
+    auto describe = [&](const std::vector<int>& idx, int label, int ref) {
+        Direction d;
+        double sc = 0.0, ss = 0.0, st = 0.0, sr = 0.0;
+        int nr = 0;
+        for (int c : idx) {
+            const int j = c / np, k = c % np;
+            const double rel = (((k - ref) % np + np) % np) * pan_step;
+            sc += std::cos(rel);
+            ss += std::sin(rel);
+            st += tilts[j];
+            if (j == hr) ++d.extension_cells;
+            const double r = ranges(j, k);
+            if (!std::isnan(r)) {
+                sr += value(r);
+                ++nr;
+            }
+        }
+        const double rel = std::atan2(ss, sc);
+        const int rel_index = static_cast<int>(std::floor(rel / pan_step + 0.5 + 1e-9));
+        d.pan_index = ((ref + rel_index) % np + np) % np;
+        d.pan = std::fmod(ref * pan_step + rel + 2.0 * kTwoPi, kTwoPi);
+        d.tilt = st / static_cast<double>(idx.size());
+        d.tilt_index = nt == 1 ? 0
+                               : std::clamp(static_cast<int>(std::lround(
+                                                (d.tilt - grid.tilt_min()) / grid.tilt_step())),
+                                            0, nt - 1);
+        const double r_star = ranges(d.tilt_index, d.pan_index);
+        d.range = std::isnan(r_star) ? (nr > 0 ? sr / nr : kNaN) : value(r_star);
+        d.extension = d.extension_cells * pan_step;
+        d.utility = d.extension * d.range;  // (3.3)
+        d.component = label;
+        return d;
+    };
+
+    std::vector<int> horizon_cols;
+    for (int c = 1; c <= m; ++c) {
+        const auto& idx = cells[c - 1];
+        horizon_cols.clear();
+        if (hr >= 0) {
+            for (int i : idx)
+                if (i / np == hr) horizon_cols.push_back(i % np);
+        }
+        const int nh = static_cast<int>(horizon_cols.size());
+        if (nh == 0) {  // never reaches the horizon parallel: nu = 0 < tau_3
+            Direction d = describe(idx, c, idx.front() % np);
+            d.status = DirectionStatus::kNarrow;
+            out.narrow.push_back(d);
+            continue;
+        }
+        // The arc [start, start + len) of pans the component spans on the horizon parallel.
+        int start = 0, len = np;
+        double width = kInf;
+        if (nh < np) {
+            int best_gap = -1, best_i = 0;
+            for (int i = 0; i < nh; ++i) {
+                const int gap = i + 1 < nh ? horizon_cols[i + 1] - horizon_cols[i]
+                                           : horizon_cols[0] + np - horizon_cols[i];
+                if (gap > best_gap) {
+                    best_gap = gap;
+                    best_i = i;
+                }
+            }
+            start = horizon_cols[(best_i + 1) % nh];
+            len = ((horizon_cols[best_i] - start) % np + np) % np + 1;
+            if (len < np) {
+                const double dl = flank_dist((start - 1 + np) % np);
+                const double dr = flank_dist((start + len) % np);
+                const double delta = (len + 1) * pan_step;
+                width = delta >= M_PI
+                            ? dl + dr
+                            : std::sqrt(std::max(
+                                  0.0, dl * dl + dr * dr - 2.0 * dl * dr * std::cos(delta)));
+            }
+        }
+        if (len == np) {
+            // A full ring: start the pieces after the nearest horizon cell (rotates with the
+            // world).
+            double best = kInf;
+            for (int k = 0; k < np; ++k) {
+                const double v = value(ranges(hr, k));
+                if (v < best) {
+                    best = v;
+                    start = (k + 1) % np;
+                }
+            }
+        }
+        const double nu = nh * pan_step;
+        if (width < params.robot_width) {  // tau_3: too narrow to pass
+            Direction d = describe(idx, c, start);
+            d.width = width;
+            d.status = DirectionStatus::kNarrow;
+            out.narrow.push_back(d);
+            continue;
+        }
+        int pieces = 1;
+        if (nu > params.tau2) pieces = static_cast<int>(std::ceil(nu / params.nu_star - 1e-9));
+        std::vector<std::vector<int>> parts(pieces);
+        if (pieces == 1) {
+            parts[0] = idx;
+        } else {
+            for (int i : idx) {
+                const int off = ((i % np - start) % np + np) % np;
+                int p;
+                if (off < len) {
+                    p = std::min(pieces - 1,
+                                 static_cast<int>(static_cast<long>(off) * pieces / len));
+                } else {  // outside the horizon arc: the nearer end piece
+                    p = (off - len) < (np - off) ? pieces - 1 : 0;
+                }
+                parts[p].push_back(i);
+            }
+        }
+        for (int p = 0; p < pieces; ++p) {
+            if (parts[p].empty()) continue;
+            Direction d = describe(parts[p], c, start);
+            d.width = width;
+            d.piece = p;
+            d.pieces = pieces;
+            if (traversable != nullptr && (*traversable)[d.pan_index] == 0) {
+                d.status = DirectionStatus::kInaccessible;
+                out.inaccessible.push_back(d);
+            } else {
+                out.directions.push_back(d);
+            }
+        }
+    }
+    std::stable_sort(out.directions.begin(), out.directions.end(),
+                     [](const Direction& a, const Direction& b) {
+                         if (a.utility != b.utility) return a.utility > b.utility;
+                         return a.pan_index < b.pan_index;
+                     });
+    return out;
+}
+
+}  // namespace bubble
