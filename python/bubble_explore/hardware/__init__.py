@@ -1,0 +1,24 @@
+"""Device protocols of the Jaguar robot, ROS-free: codecs, clients and loopback emulators.
+
+- :mod:`.jaguar` — Dr Robot Jaguar motion board (binary UDP V2 protocol, ASCII ``MMW`` board).
+- :mod:`.hokuyo` — Hokuyo SCIP 2.0 laser over TCP.
+- :mod:`.emulator` — both devices over one simulated robot, on 127.0.0.1, with fault injection.
+"""
+
+from bubble_explore.hardware.hokuyo import (  # noqa: F401
+    HokuyoClient,
+    HokuyoParams,
+    ScipError,
+    ScipStream,
+    parse_reply,
+)
+from bubble_explore.hardware.jaguar import (  # noqa: F401
+    FrameError,
+    JaguarClient,
+    JaguarParams,
+    PacketStream,
+    TrackOdometry,
+    crc8_maxim,
+    decode_packet,
+    encode_packet,
+)
