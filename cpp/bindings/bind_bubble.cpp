@@ -2,6 +2,8 @@
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
+#include <optional>
+
 #include "bindings.hpp"
 #include "bubble/bubble.hpp"
 
@@ -9,10 +11,19 @@ namespace py = pybind11;
 
 namespace bubble::py {
 
+namespace {
+
+using Coeffs = Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor>;
+
+pybind11::tuple pose_tuple(const Pose2& p) { return pybind11::make_tuple(p.x, p.y, p.alpha); }
+
+}  // namespace
+
 void bind_bubble(pybind11::module_& m) {
-    pybind11::class_<BubbleGrid>(m, "_BubbleGrid")
-        .def(pybind11::init<int, double, double, int>(), pybind11::arg("n_pan"),
-             pybind11::arg("tilt_min"), pybind11::arg("tilt_max"), pybind11::arg("n_tilt"))
+    namespace pyb = pybind11;
+    pyb::class_<BubbleGrid>(m, "_BubbleGrid")
+        .def(pyb::init<int, double, double, int>(), pyb::arg("n_pan"), pyb::arg("tilt_min"),
+             pyb::arg("tilt_max"), pyb::arg("n_tilt"))
         .def_property_readonly("n_pan", &BubbleGrid::n_pan)
         .def_property_readonly("n_tilt", &BubbleGrid::n_tilt)
         .def_property_readonly("tilt_min", &BubbleGrid::tilt_min)
@@ -22,6 +33,70 @@ void bind_bubble(pybind11::module_& m) {
         .def_property_readonly("pans", &BubbleGrid::pans)
         .def_property_readonly("tilts", &BubbleGrid::tilts)
         .def("__eq__", &BubbleGrid::operator==);
+
+    pyb::class_<Bubble>(m, "_Bubble")
+        .def(pyb::init([](const BubbleGrid& grid, const Surface& ranges, double x, double y,
+                          double alpha) {
+                 return Bubble(grid, ranges, Pose2{x, y, alpha});
+             }),
+             pyb::arg("grid"), pyb::arg("ranges"), pyb::arg("x") = 0.0, pyb::arg("y") = 0.0,
+             pyb::arg("alpha") = 0.0)
+        .def_static("sphere", &Bubble::sphere, pyb::arg("grid"), pyb::arg("rho0"))
+        .def_static(
+            "from_points",
+            [](const Eigen::Ref<const Points>& points, const BubbleGrid& grid, double max_range,
+               const std::optional<Points>& open_rays,
+               const std::map<std::string, Eigen::VectorXd>& features) {
+                pyb::gil_scoped_release release;
+                return Bubble::from_points(points, grid, max_range,
+                                           open_rays ? &*open_rays : nullptr, features);
+            },
+            pyb::arg("points"), pyb::arg("grid"), pyb::arg("max_range"),
+            pyb::arg("open_rays") = std::nullopt,
+            pyb::arg("features") = std::map<std::string, Eigen::VectorXd>{})
+        .def_static(
+            "from_fourier",
+            [](const Coeffs& z, int h1, int h2, const BubbleGrid& grid) {
+                if (z.rows() != (h1 + 1) * (h2 + 1))
+                    throw std::invalid_argument("coeffs must have (h1 + 1) * (h2 + 1) rows");
+                FourierCoefficients c{h1, h2, z};
+                return Bubble::from_fourier(c, grid);
+            },
+            pyb::arg("z"), pyb::arg("h1"), pyb::arg("h2"), pyb::arg("grid"))
+        .def_property_readonly("grid", &Bubble::grid)
+        .def_property_readonly(
+            "ranges", [](const Bubble& b) -> const Surface& { return b.ranges(); },
+            pyb::return_value_policy::reference_internal)
+        .def_property(
+            "pose", [](const Bubble& b) { return pose_tuple(b.pose()); },
+            [](Bubble& b, std::tuple<double, double, double> p) {
+                b.set_pose({std::get<0>(p), std::get<1>(p), std::get<2>(p)});
+            })
+        .def_property_readonly("channels", &Bubble::channels)
+        .def("set_channel", &Bubble::set_channel, pyb::arg("name"), pyb::arg("values"))
+        .def("to_points",
+             [](const Bubble& b) {
+                 std::vector<int> cells;
+                 Points p = b.to_points(&cells);
+                 return pyb::make_tuple(p, cells);
+             })
+        .def("rotated", &Bubble::rotated, pyb::arg("dalpha"))
+        .def(
+            "fourier",
+            [](const Bubble& b, int h1, int h2) {
+                FourierCoefficients c;
+                {
+                    pyb::gil_scoped_release release;
+                    c = b.fourier(h1, h2);
+                }
+                return c.z;
+            },
+            pyb::arg("h1"), pyb::arg("h2"))
+        .def("deform", &Bubble::deform, pyb::arg("pan"), pyb::arg("tilt"), pyb::arg("value"),
+             pyb::arg("epsilon"))
+        .def("save_pcd", [](const Bubble& b, const std::string& path) { save_pcd(b, path); })
+        .def_static("load_pcd", &load_pcd, pyb::arg("path"), pyb::arg("grid"),
+                    pyb::arg("max_range"));
 }
 
 }  // namespace bubble::py

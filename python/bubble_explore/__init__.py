@@ -7,8 +7,10 @@ Submodules (``terrain``, ``directions``, ``pose``, ``sim``, ...) load on first u
 import importlib
 
 from bubble_explore import _core  # noqa: F401  (fails loudly if the core is not built)
+from bubble_explore.bubble import Bubble, BubbleGrid
 
 __version__ = "0.1.0"
+__all__ = ["Bubble", "BubbleGrid", "__version__"]
 
 _SUBMODULES = {
     "bubble",
