@@ -1,0 +1,128 @@
+"""Exploration settings: pydantic models with YAML load and dump.
+
+Every field has a unit in its name or its doc. ``ExploreConfig()`` is the default used by
+``bubble_explore.explore`` and ``bubble-explore explore``; ``bubble-explore dump-config`` prints it
+as YAML, and ``--config FILE`` reads one back (unknown keys are an error, so typos are caught).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class RobotConfig(_Strict):
+    """The base (Dr Robot Jaguar-like tracked robot)."""
+
+    width_m: float = Field(0.7, gt=0, description="body width; passages narrower are refused")
+    sensor_height_m: float = Field(0.6, gt=0, description="laser centre above the ground")
+    max_step_height_m: float = Field(0.25, gt=0, description="highest step the tracks cross")
+    max_slope_deg: float = Field(25.0, gt=0, lt=90, description="steepest climbable slope")
+    speed_mps: float = Field(1.0, gt=0, description="translation speed (Jaguar: 1.0 m/s)")
+    turn_rate_rps: float = Field(0.4, gt=0, description="turn rate (Jaguar: 0.4 rad/s)")
+
+
+class SensorConfig(_Strict):
+    """Sensing mode and the bubble grid."""
+
+    mode: Literal["laser3d", "dataset", "hokuyo"] = "laser3d"
+    n_pan: int = Field(720, ge=8)
+    tilt_min_deg: float = Field(-30.0, ge=-90, le=90)
+    tilt_max_deg: float = Field(0.0, ge=-90, le=90)
+    n_tilt: int = Field(31, ge=1)
+    max_range_m: float = Field(30.0, gt=0)
+    noise_std_m: float = Field(0.01, ge=0)
+
+
+class MapConfig(_Strict):
+    """Topological map: node assigner (3.15), pruning (3.3.4), descriptors."""
+
+    tau_p_m: float = Field(6.0, gt=0, description="loop-closure radius of eq. 3.15")
+    prune_angle_deg: float = Field(
+        25.0, ge=0, description="a candidate within this angle of a traversed edge is pruned"
+    )
+    use_descriptor: bool = Field(
+        True, description="confirm a tau_p match by the bubble descriptor (beyond the thesis)"
+    )
+    descriptor_rows: int = Field(8, ge=1, description="tilt parallels used by the descriptor")
+    descriptor_harmonics: int = Field(24, ge=1, description="pan harmonics per parallel")
+    descriptor_threshold: float = Field(
+        0.35, gt=0, description="largest relative descriptor distance of the same place"
+    )
+    keep_bubbles: bool = Field(
+        False, description="store every place's full range image (else descriptor only)"
+    )
+    slope_pans: int = Field(72, ge=1, description="pan resolution of the stored slope map")
+
+
+class ExplorerConfig(_Strict):
+    """Local + global exploration (3.2)."""
+
+    step_m: float = Field(5.0, gt=0, description="prespecified move length (20 m on p2at_met)")
+    min_step_m: float = Field(0.5, gt=0, description="shorter free range: direction refused")
+    margin_m: float = Field(0.6, ge=0, description="stop this far before an obstacle")
+    backtrack: Literal["thesis", "skip"] = Field(
+        "skip",
+        description="thesis: return node by node; skip: go straight (shortest known path) to "
+        "the deepest stacked node that still has an unexplored direction",
+    )
+    pose_correction: Literal["none", "align"] = "align"
+    max_moves: int = Field(400, ge=1)
+    min_utility: float = Field(0.0, ge=0, description="candidates below are ignored")
+    pan_window_deg: float = Field(
+        0.0, ge=0, description="free-range corridor: 0 = robot width only"
+    )
+
+
+class FrontierConfig(_Strict):
+    """Nearest-frontier baseline (Yamauchi 1997) on an occupancy grid."""
+
+    resolution_m: float = Field(0.1, gt=0)
+    inflation_m: float = Field(0.35, ge=0, description="obstacle inflation (half robot width)")
+    min_frontier_cells: int = Field(8, ge=1)
+    max_goals: int = Field(400, ge=1)
+    waypoint_spacing_m: float = Field(2.0, gt=0, description="path is driven in legs this long")
+
+
+class ExploreConfig(_Strict):
+    seed: int = 0
+    robot: RobotConfig = RobotConfig()
+    sensor: SensorConfig = SensorConfig()
+    map: MapConfig = MapConfig()
+    explorer: ExplorerConfig = ExplorerConfig()
+    frontier: FrontierConfig = FrontierConfig()
+
+
+def load_config(source: str | Path | dict | None = None) -> ExploreConfig:
+    """A config from a YAML file, a dict, or the defaults (None). Errors name the bad key."""
+    if source is None:
+        return ExploreConfig()
+    if isinstance(source, dict):
+        data = source
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ValueError(f"config: no such file {str(path)!r}")
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as err:
+            raise ValueError(f"config: {path} is not valid YAML: {err}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"config: {path} must hold a mapping at the top level")
+    try:
+        return ExploreConfig.model_validate(data)
+    except ValidationError as err:
+        raise ValueError(f"config: {err}") from None
+
+
+def dump_config(config: ExploreConfig | None = None) -> str:
+    """YAML text of a config (the defaults when None); load_config reads it back unchanged."""
+    config = config or ExploreConfig()
+    return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False)

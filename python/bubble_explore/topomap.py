@@ -1,0 +1,457 @@
+"""The bubble space topological map (thesis 3.2, 3.3.4): places, candidate directions, edges.
+
+A place (node) holds its estimated base pose x = (c_x, c_y, alpha), a heading-invariant Fourier
+descriptor of its bubble (I(x, t) of 3.2), a compact slope map, and the candidate directions found
+there (3.2.1), each with its utility (3.3) and a status: unexplored, taken, pruned or failed.
+Edges are moves between places, labelled with direction and displacement b(t_k+1) - x(t_k);
+``traversed`` says whether the robot has driven them (pruning adds untraversed edges to the known
+node a candidate points at).
+
+The node assigner r(t+1) is eq. 3.15: a new base within tau_p of a known place is that place.
+Beyond the thesis, a match by odometry must also *look* like the place: the descriptors must agree,
+so drift that brings the estimate near an unrelated place does not close a false loop.
+
+Persistence is JSON (structure) + npz (arrays), written atomically, never pickle; ``extra`` lets the
+explorer store its own state in the same commit so that a killed run resumes exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+MAP_JSON = "map.json"
+MAP_NPZ = "map.npz"
+FORMAT = "bubble-explore-topomap/1"
+
+
+class Status(str, Enum):
+    UNEXPLORED = "unexplored"
+    TAKEN = "taken"
+    PRUNED = "pruned"
+    FAILED = "failed"
+
+
+def wrap_angle(a: float) -> float:
+    """Angle in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass
+class Candidate:
+    """A direction of exploration at a place (3.2.1), in the map frame."""
+
+    heading: float  # world-frame direction alpha + u(A), rad
+    utility: float  # phi(A) = nu(A) rho(b*) (3.3)
+    free_range: float = math.inf  # horizontal free distance along it, m
+    pan: float = 0.0  # direction in the bubble's own frame, rad
+    status: Status = Status.UNEXPLORED
+    target: int | None = None  # the node it led to or was pruned to
+
+    def to_json(self) -> dict:
+        return {
+            "heading": self.heading,
+            "utility": self.utility,
+            "free_range": None if math.isinf(self.free_range) else self.free_range,
+            "pan": self.pan,
+            "status": self.status.value,
+            "target": self.target,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict) -> Candidate:
+        fr = d.get("free_range")
+        return cls(
+            heading=float(d["heading"]),
+            utility=float(d["utility"]),
+            free_range=math.inf if fr is None else float(fr),
+            pan=float(d.get("pan", 0.0)),
+            status=Status(d["status"]),
+            target=d.get("target"),
+        )
+
+
+@dataclass
+class Place:
+    """A node of the topological map."""
+
+    id: int
+    pose: np.ndarray  # estimated (c_x, c_y, alpha)
+    candidates: list = field(default_factory=list)
+    descriptor: np.ndarray | None = None  # heading-invariant bubble descriptor
+    slope: dict = field(default_factory=dict)  # compact slope map arrays (per pan)
+    ranges: np.ndarray | None = None  # full range image when keep_bubbles
+    footprint: np.ndarray | None = None  # (M, 2) ground ring of the top parallel, map frame
+    true_pose: np.ndarray | None = None  # simulator truth, for evaluation only
+    visits: int = 1
+    robot: int = 0
+
+    @property
+    def c(self) -> np.ndarray:
+        return self.pose[:2]
+
+    def unexplored(self) -> list:
+        return [k for k, cand in enumerate(self.candidates) if cand.status == Status.UNEXPLORED]
+
+    def nbytes(self) -> int:
+        """Memory the place needs in the map (arrays + candidates + pose), bytes."""
+        n = self.pose.nbytes + 4 * 8 * len(self.candidates)
+        for arr in (self.descriptor, self.ranges, self.footprint):
+            if arr is not None:
+                n += arr.nbytes
+        n += sum(np.asarray(v).nbytes for v in self.slope.values())
+        return n
+
+
+# --- descriptors ---------------------------------------------------------------------------------
+
+
+def bubble_descriptor(
+    ranges: np.ndarray, rows: int = 8, harmonics: int = 24, max_range: float = 30.0
+) -> np.ndarray:
+    """Heading-invariant Fourier descriptor of a bubble: |DFT in pan| of a few tilt parallels.
+
+    A heading change is a circular shift in pan (3.6), which leaves the DFT magnitudes unchanged,
+    so two bubbles of the same base compare equal whatever the robot's heading. ``+inf`` (open
+    space) counts as ``max_range``; NaN cells take their parallel's mean; an all-NaN parallel
+    is zero. Returns float32 (rows_used, harmonics), rows evenly chosen among the parallels.
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.ndim != 2:
+        raise ValueError(f"ranges: expected a (n_tilt, n_pan) array, got shape {r.shape}")
+    n_tilt, n_pan = r.shape
+    idx = np.unique(np.linspace(0, n_tilt - 1, min(rows, n_tilt)).round().astype(int))
+    sub = np.minimum(r[idx], max_range)
+    sub = np.where(np.isposinf(r[idx]), max_range, sub)
+    out = np.zeros((len(idx), harmonics), dtype=np.float64)
+    for k, row in enumerate(sub):
+        ok = np.isfinite(row)
+        if not ok.any():
+            continue
+        row = np.where(ok, row, row[ok].mean())
+        spec = np.abs(np.fft.rfft(row)) / n_pan
+        h = min(harmonics, spec.size)
+        out[k, :h] = spec[:h]
+    return out.astype(np.float32)
+
+
+def descriptor_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """0 for identical descriptors, about 1 or more for unrelated places.
+
+    The mean of two relative differences: the mean ranges (DC terms, column 0) and the shape
+    (all other harmonics), so the mean range does not drown the shape of the surroundings."""
+    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    if a.shape != b.shape:
+        return math.inf
+
+    def rel(x, y):
+        den = max(np.linalg.norm(x), np.linalg.norm(y))
+        return 0.0 if den < 1e-12 else float(np.linalg.norm(x - y) / den)
+
+    if a.shape[1] == 1:
+        return rel(a, b)
+    return 0.5 * (rel(a[:, 0], b[:, 0]) + rel(a[:, 1:], b[:, 1:]))
+
+
+# --- the map -------------------------------------------------------------------------------------
+
+
+@dataclass
+class Assignment:
+    """The node assigner's answer: a known node (loop closure) or None (a new place)."""
+
+    node: int | None
+    nearest: int | None
+    distance_m: float
+    descriptor_distance: float
+    rejected_by_descriptor: bool = False
+
+
+class TopoMap:
+    """Graph of places (networkx) with the node assigner (3.15) and pruning (3.3.4)."""
+
+    def __init__(
+        self,
+        tau_p: float = 6.0,
+        use_descriptor: bool = True,
+        descriptor_threshold: float = 0.35,
+        prune_angle: float = math.radians(25.0),
+    ):
+        if not tau_p > 0:
+            raise ValueError(f"tau_p: must be > 0 m, got {tau_p}")
+        self.tau_p = float(tau_p)
+        self.use_descriptor = bool(use_descriptor)
+        self.descriptor_threshold = float(descriptor_threshold)
+        self.prune_angle = float(prune_angle)
+        self.graph = nx.Graph()
+        self.mother: int | None = None
+        self._next_id = 0
+
+    # nodes and edges
+    def __len__(self) -> int:
+        return self.graph.number_of_nodes()
+
+    def place(self, i: int) -> Place:
+        try:
+            return self.graph.nodes[i]["place"]
+        except KeyError:
+            raise KeyError(f"node {i} is not in the map") from None
+
+    def places(self) -> list:
+        return [self.graph.nodes[i]["place"] for i in sorted(self.graph.nodes)]
+
+    def add_place(self, pose, **kwargs) -> int:
+        pose = np.asarray(pose, dtype=np.float64).reshape(3)
+        i = self._next_id
+        self._next_id += 1
+        self.graph.add_node(i, place=Place(id=i, pose=pose.copy(), **kwargs))
+        if self.mother is None:
+            self.mother = i
+        return i
+
+    def add_edge(self, i: int, j: int, traversed: bool = True) -> None:
+        """Edge i-j labelled with the displacement c_j - c_i and its direction; a traversed
+        edge stays traversed."""
+        if i == j:
+            return
+        ci, cj = self.place(i).c, self.place(j).c
+        d = cj - ci
+        was = self.graph.edges[i, j]["traversed"] if self.graph.has_edge(i, j) else False
+        self.graph.add_edge(
+            i,
+            j,
+            displacement=[float(d[0]), float(d[1])],
+            heading=float(math.atan2(d[1], d[0])),
+            length=float(np.hypot(*d)),
+            traversed=bool(was or traversed),
+            failed=False,
+        )
+
+    def mark_edge_failed(self, i: int, j: int) -> None:
+        if self.graph.has_edge(i, j) and not self.graph.edges[i, j]["traversed"]:
+            self.graph.edges[i, j]["failed"] = True
+
+    # eq. 3.15 and its descriptor check
+    def assign(self, c, descriptor: np.ndarray | None = None) -> Assignment:
+        """r(t+1, b): the known node within tau_p of c (nearest first), else None (new place).
+
+        With ``use_descriptor`` a node within tau_p is accepted only if its descriptor is within
+        ``descriptor_threshold`` of ``descriptor``; the nearest one that passes wins.
+        """
+        c = np.asarray(c, dtype=np.float64).reshape(-1)[:2]
+        if len(self) == 0:
+            return Assignment(None, None, math.inf, math.nan)
+        ids = np.array(sorted(self.graph.nodes))
+        cs = np.array([self.place(i).c for i in ids])
+        dist = np.hypot(*(cs - c).T)
+        order = np.argsort(dist, kind="stable")
+        nearest = int(ids[order[0]])
+        rejected = False
+        first_dd = math.nan
+        for k in order:
+            if dist[k] > self.tau_p:
+                break
+            i = int(ids[k])
+            dd = math.nan
+            desc = self.place(i).descriptor
+            if descriptor is not None and desc is not None:
+                dd = descriptor_distance(desc, descriptor)
+            if math.isnan(first_dd):
+                first_dd = dd
+            if self.use_descriptor and not math.isnan(dd) and dd > self.descriptor_threshold:
+                rejected = True
+                continue
+            return Assignment(i, nearest, float(dist[k]), dd, rejected)
+        return Assignment(None, nearest, float(dist[order[0]]), first_dd, rejected)
+
+    # 3.3.4: directions that lead to known places are pruned
+    def predicted_target(self, i: int, k: int, step: float, margin: float = 0.0) -> np.ndarray:
+        p = self.place(i)
+        cand = p.candidates[k]
+        d = min(step, max(cand.free_range - margin, 0.0))
+        return p.c + d * np.array([math.cos(cand.heading), math.sin(cand.heading)])
+
+    def prune(self, i: int, step: float, margin: float = 0.0) -> list:
+        """Prune node i's unexplored candidates whose target (step capped by the free range) lies
+        within tau_p of another known node (adding an untraversed edge to it), or whose direction
+        is within ``prune_angle`` of an edge already traversed from i. Returns pruned indices."""
+        p = self.place(i)
+        others = [j for j in self.graph.nodes if j != i]
+        cs = np.array([self.place(j).c for j in others]) if others else np.zeros((0, 2))
+        done_headings = [
+            self._edge_heading_from(i, j)
+            for j in self.graph.neighbors(i)
+            if self.graph.edges[i, j]["traversed"]
+        ]
+        pruned = []
+        for k in p.unexplored():
+            cand = p.candidates[k]
+            if any(abs(wrap_angle(cand.heading - h)) <= self.prune_angle for h in done_headings):
+                cand.status = Status.PRUNED
+                pruned.append(k)
+                continue
+            if len(others) == 0:
+                continue
+            tgt = self.predicted_target(i, k, step, margin)
+            dist = np.hypot(*(cs - tgt).T)
+            m = int(np.argmin(dist))
+            if dist[m] <= self.tau_p:
+                cand.status = Status.PRUNED
+                cand.target = int(others[m])
+                if not self.graph.has_edge(i, others[m]):
+                    self.add_edge(i, int(others[m]), traversed=False)
+                pruned.append(k)
+        return pruned
+
+    def _edge_heading_from(self, i: int, j: int) -> float:
+        d = self.place(j).c - self.place(i).c
+        return math.atan2(d[1], d[0])
+
+    def best_candidate(self, i: int, utility=None) -> int | None:
+        """Index of node i's unexplored candidate with maximal utility (ties: lowest index)."""
+        p = self.place(i)
+        best, best_u = None, -math.inf
+        for k in p.unexplored():
+            u = p.candidates[k].utility if utility is None else utility(i, p.candidates[k])
+            if u > best_u:
+                best, best_u = k, u
+        return best
+
+    def path(self, i: int, j: int) -> list:
+        """Shortest known path i -> j over edges that are not known to fail (length-weighted)."""
+        usable = nx.subgraph_view(
+            self.graph, filter_edge=lambda a, b: not self.graph[a][b]["failed"]
+        )
+        return nx.shortest_path(usable, i, j, weight="length")
+
+    def nbytes(self) -> int:
+        """Map memory: every place's arrays + 5 numbers per edge, bytes."""
+        return sum(p.nbytes() for p in self.places()) + 5 * 8 * self.graph.number_of_edges()
+
+    # persistence: JSON + npz, atomic, never pickle
+    def save(self, folder, extra: dict | None = None) -> None:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        arrays = {}
+        nodes = []
+        for p in self.places():
+            nodes.append(
+                {
+                    "id": p.id,
+                    "pose": [float(v) for v in p.pose],
+                    "true_pose": None if p.true_pose is None else [float(v) for v in p.true_pose],
+                    "visits": p.visits,
+                    "robot": p.robot,
+                    "candidates": [c.to_json() for c in p.candidates],
+                    "slope_keys": sorted(p.slope),
+                }
+            )
+            if p.descriptor is not None:
+                arrays[f"descriptor_{p.id}"] = p.descriptor
+            if p.ranges is not None:
+                arrays[f"ranges_{p.id}"] = p.ranges
+            if p.footprint is not None:
+                arrays[f"footprint_{p.id}"] = p.footprint
+            for key, val in p.slope.items():
+                arrays[f"slope_{p.id}_{key}"] = np.asarray(val)
+        edges = [
+            {
+                "u": int(u),
+                "v": int(v),
+                "traversed": bool(d["traversed"]),
+                "failed": bool(d["failed"]),
+            }
+            for u, v, d in sorted(
+                self.graph.edges(data=True), key=lambda e: (min(e[:2]), max(e[:2]))
+            )
+        ]
+        doc = {
+            "format": FORMAT,
+            "tau_p": self.tau_p,
+            "use_descriptor": self.use_descriptor,
+            "descriptor_threshold": self.descriptor_threshold,
+            "prune_angle": self.prune_angle,
+            "mother": self.mother,
+            "next_id": self._next_id,
+            "nodes": nodes,
+            "edges": edges,
+            "extra": extra or {},
+        }
+        # Arrays first, then the JSON that refers to them: a kill between the two leaves a
+        # consistent pair (the npz then holds a superset of what the JSON names).
+        tmp = folder / (MAP_NPZ + ".tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, folder / MAP_NPZ)
+        tmp = folder / (MAP_JSON + ".tmp")
+        with open(tmp, "w") as fh:
+            json.dump(doc, fh, indent=1)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, folder / MAP_JSON)
+
+    @classmethod
+    def load(cls, folder) -> tuple:
+        """(TopoMap, extra) from a folder written by ``save``. Errors name the file."""
+        folder = Path(folder)
+        jpath, npath = folder / MAP_JSON, folder / MAP_NPZ
+        if not jpath.is_file():
+            raise ValueError(f"map: no {MAP_JSON} in {str(folder)!r}")
+        try:
+            doc = json.loads(jpath.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"map: {jpath} is not valid JSON: {err}") from None
+        if doc.get("format") != FORMAT:
+            raise ValueError(f"map: {jpath} has format {doc.get('format')!r}, expected {FORMAT!r}")
+        arrays = {}
+        if npath.is_file():
+            with np.load(npath, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        m = cls(
+            doc["tau_p"], doc["use_descriptor"], doc["descriptor_threshold"], doc["prune_angle"]
+        )
+        for n in doc["nodes"]:
+            i = int(n["id"])
+            p = Place(
+                id=i,
+                pose=np.array(n["pose"], dtype=np.float64),
+                candidates=[Candidate.from_json(c) for c in n["candidates"]],
+                descriptor=arrays.get(f"descriptor_{i}"),
+                ranges=arrays.get(f"ranges_{i}"),
+                footprint=arrays.get(f"footprint_{i}"),
+                slope={k: arrays[f"slope_{i}_{k}"] for k in n.get("slope_keys", [])},
+                true_pose=None if n["true_pose"] is None else np.array(n["true_pose"]),
+                visits=int(n["visits"]),
+                robot=int(n.get("robot", 0)),
+            )
+            m.graph.add_node(i, place=p)
+        for e in doc["edges"]:
+            m.add_edge(e["u"], e["v"], traversed=e["traversed"])
+            m.graph.edges[e["u"], e["v"]]["failed"] = e["failed"]
+        m.mother = doc["mother"]
+        m._next_id = int(doc["next_id"])
+        return m, doc.get("extra", {})
+
+    def same_as(self, other: TopoMap, atol: float = 0.0) -> bool:
+        """Same nodes (poses, candidates, descriptors) and edges."""
+        if sorted(self.graph.nodes) != sorted(other.graph.nodes):
+            return False
+        if {frozenset(e) for e in self.graph.edges} != {frozenset(e) for e in other.graph.edges}:
+            return False
+        for p, q in zip(self.places(), other.places()):
+            if not np.allclose(p.pose, q.pose, atol=atol, rtol=0):
+                return False
+            if [c.to_json() for c in p.candidates] != [c.to_json() for c in q.candidates]:
+                return False
+            if (p.descriptor is None) != (q.descriptor is None):
+                return False
+            if p.descriptor is not None and not np.array_equal(p.descriptor, q.descriptor):
+                return False
+        return True
