@@ -1,0 +1,49 @@
+"""Multi-robot exploration (thesis chapter 4).
+
+- ``utility``: eq. 4.1 in the log domain and the spatial index of previous positions;
+- ``strategies``: ``independent``, ``thesis`` (eq. 4.1), ``coverage`` (ours);
+- ``simulation``: event-driven team runs with message loss, delay and robot deaths;
+- ``mapping``: the merged team map and the team's metrics;
+- ``explore_team``: one call from world and starts to paths, merged map and metrics.
+"""
+
+from bubble_explore.team.api import TeamResult, explore_team, resolve_world
+from bubble_explore.team.field import Field2D, open_field, planetary_field, webots_outdoor_field
+from bubble_explore.team.mapping import coverage_over_time, merge_maps, team_metrics
+from bubble_explore.team.robot import RobotParams, StandInRobot
+from bubble_explore.team.simulation import Faults, simulate
+from bubble_explore.team.strategies import (
+    STRATEGIES,
+    CoverageStrategy,
+    IndependentStrategy,
+    TeamKnowledge,
+    ThesisStrategy,
+    make_strategy,
+)
+from bubble_explore.team.utility import PositionIndex, thesis_direct_utility, thesis_log_utility
+
+__all__ = [
+    "STRATEGIES",
+    "CoverageStrategy",
+    "Faults",
+    "Field2D",
+    "IndependentStrategy",
+    "PositionIndex",
+    "RobotParams",
+    "StandInRobot",
+    "TeamKnowledge",
+    "TeamResult",
+    "ThesisStrategy",
+    "coverage_over_time",
+    "explore_team",
+    "make_strategy",
+    "merge_maps",
+    "open_field",
+    "planetary_field",
+    "resolve_world",
+    "simulate",
+    "team_metrics",
+    "thesis_direct_utility",
+    "thesis_log_utility",
+    "webots_outdoor_field",
+]

@@ -1,0 +1,196 @@
+"""Event-driven team runs: robots move concurrently in simulated time and talk over a lossy channel.
+
+A heap of events ordered by (simulated time, insertion number) drives the run, so the same seed
+gives the same run, bit for bit. Each robot, when it is ready at a place (arrived and scanned):
+senses, broadcasts its position (with its last ``piggyback`` positions re-sent, so one lost message
+loses nothing for good), decides alone from what it has received (its ``TeamKnowledge``), announces
+where it goes (a claim), and is ready again after turning, driving and scanning at its speeds.
+Messages to each other robot are dropped with probability ``loss`` and arrive after ``base_delay``
+plus an exponential delay of mean ``delay``. A robot that dies stops where it is (part-way along
+its move) and says nothing more; what it mapped stays in the team map. The team has finished when
+every robot has stopped (finished its depth-first traversal, or died).
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bubble_explore.team.field import Field2D
+from bubble_explore.team.robot import RobotParams, StandInRobot
+from bubble_explore.team.strategies import TeamKnowledge, make_strategy
+
+
+@dataclass
+class Faults:
+    """Message and robot faults of a team run.
+
+    ``deaths``: {robot: time in s} or {robot: "30%"} (a fraction of the fault-free mission time
+    is resolved by the caller, see ``explore_team``).
+    """
+
+    loss: float = 0.0
+    delay: float = 0.0
+    base_delay: float = 0.05
+    deaths: dict = field(default_factory=dict)
+    silence: float = 600.0
+    piggyback: int = 3
+
+    def __post_init__(self):
+        if not 0.0 <= self.loss < 1.0:
+            raise ValueError(f"loss must be in [0, 1), got {self.loss}")
+        if self.delay < 0 or self.base_delay < 0:
+            raise ValueError("delay and base_delay must be >= 0")
+        if self.piggyback < 0:
+            raise ValueError(f"piggyback must be >= 0, got {self.piggyback}")
+
+
+@dataclass
+class RobotRecord:
+    robot: StandInRobot
+    knowledge: TeamKnowledge
+    seq: int = 0
+    positions: list = field(default_factory=list)  # (seq, xy) broadcast so far
+    pending: object = None  # the move under way
+    departed: float = 0.0
+    stopped_at: float | None = None
+    dead: bool = False
+    scan_times: list = field(default_factory=list)
+    decision_s: list = field(default_factory=list)
+
+
+@dataclass
+class TeamRun:
+    world: Field2D
+    records: list
+    strategy: str
+    faults: Faults
+    mission_time: float
+    messages_sent: int
+    messages_lost: int
+    events: int
+
+
+def simulate(
+    world: Field2D,
+    starts,
+    strategy="coverage",
+    params: RobotParams | None = None,
+    faults: Faults | None = None,
+    seed: int = 0,
+    max_time: float = 1e6,
+    robot_factory=None,
+) -> TeamRun:
+    """Run a team on ``world`` from ``starts`` (one (x, y[, alpha]) per robot)."""
+    import time as _time
+
+    starts = [np.asarray(s, dtype=float).reshape(-1) for s in starts]
+    if len(starts) < 1:
+        raise ValueError("starts must hold at least one start pose")
+    strat = make_strategy(strategy)
+    faults = faults or Faults()
+    params = params or RobotParams()
+    for r in faults.deaths:
+        if not 0 <= int(r) < len(starts):
+            raise ValueError(f"faults.deaths names robot {r}, but the team has {len(starts)}")
+    ss = np.random.default_rng(seed).bit_generator.seed_seq
+    child = ss.spawn(len(starts) + 1)
+    msg_rng = np.random.default_rng(child[-1])
+    factory = robot_factory or (
+        lambda i, s, sd: StandInRobot(i, world, s, params, seed=np.random.default_rng(sd))
+    )
+    recs = []
+    for i, s in enumerate(starts):
+        robot = factory(i, s, child[i])
+        kn = TeamKnowledge(i, coverage_radius=params.coverage_radius)
+        for j, sj in enumerate(starts):  # known initial relative poses
+            if j != i:
+                kn.receive_position(j, 0, sj[:2], 0.0)
+        recs.append(RobotRecord(robot, kn, seq=0, positions=[(0, starts[i][:2].copy())]))
+
+    heap = []
+    order = 0
+
+    def push(t, kind, data):
+        nonlocal order
+        heapq.heappush(heap, (t, order, kind, data))
+        order += 1
+
+    for i in range(len(recs)):
+        push(params.scan_time, "ready", i)  # the first scan
+    for r, t in faults.deaths.items():
+        push(float(t), "death", int(r))
+
+    sent = lost = events = 0
+    now = 0.0
+    while heap:
+        now, _, kind, data = heapq.heappop(heap)
+        events += 1
+        if now > max_time:
+            break
+        if kind == "deliver":
+            k, msg = data
+            if recs[k].dead:
+                continue
+            kn = recs[k].knowledge
+            for sq, xy in msg["positions"]:
+                kn.receive_position(msg["from"], sq, xy, now)
+            if msg["claim"] is not None:
+                kn.receive_claim(msg["from"], msg["claim"][0], msg["claim"][1], now)
+            continue
+        rec = recs[data]
+        if rec.dead or rec.stopped_at is not None:
+            continue
+        robot = rec.robot
+        if kind == "death":
+            if rec.pending is not None:
+                mv = rec.pending
+                drive = mv.distance / params.speed
+                turn = max(mv.duration - params.scan_time - drive, 0.0)
+                frac = (now - rec.departed - turn) / drive if drive > 0 else 0.0
+                robot.travel(mv, fraction=float(np.clip(frac, 0.0, 1.0)))
+                rec.pending = None
+            rec.dead = True
+            rec.stopped_at = now
+            continue
+        # "ready": arrived (or started) and scanned.
+        if rec.pending is not None:
+            robot.travel(rec.pending)
+            rec.pending = None
+        robot.sense()
+        rec.scan_times.append(now)
+        if rec.positions and robot.moves > 0:
+            rec.seq += 1
+            rec.positions.append((rec.seq, robot.est.copy()))
+        kn = rec.knowledge
+        kn.forget_silent(now, faults.silence)
+        t0 = _time.perf_counter()
+        move = robot.decide(lambda o, tg, b, _kn=kn: strat.scores(o, tg, b, _kn))
+        rec.decision_s.append(_time.perf_counter() - t0)
+        claim = None
+        if move is not None:
+            rec.pending = move
+            rec.departed = now
+            claim = (rec.seq + 1, move.target.copy())
+            push(now + move.duration, "ready", data)
+        else:
+            rec.stopped_at = now
+        msg = {
+            "from": data,
+            "positions": [(s, xy.copy()) for s, xy in rec.positions[-(faults.piggyback + 1) :]],
+            "claim": claim,
+        }
+        for k in range(len(recs)):
+            if k == data:
+                continue
+            sent += 1
+            if faults.loss > 0 and msg_rng.random() < faults.loss:
+                lost += 1
+                continue
+            d = faults.base_delay + (msg_rng.exponential(faults.delay) if faults.delay > 0 else 0.0)
+            push(now + d, "deliver", (k, msg))
+
+    mission = max((r.stopped_at if r.stopped_at is not None else now) for r in recs)
+    return TeamRun(world, recs, strat.name, faults, float(mission), sent, lost, events)
