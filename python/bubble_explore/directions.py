@@ -1,0 +1,455 @@
+"""Local exploration: candidate movement directions from one bubble (thesis 3.2.1, Figure 3.1).
+
+Steps, all in the C++ core (``bubble_explore._core``):
+
+1. tau_1 per tilt parallel = mean + standard deviation of that parallel's valid ranges.
+2. Binarization kappa (3.1): a cell is a candidate (1) unless it is explored (rho <= tau_1), lies
+   above f_H (terrestrial robot), or a lower cell in the same pan column is an obstacle closer than
+   tau_1 of the cell's parallel (something in the way).
+3. Connected components (OpenCV) of the binary bubble, merged across the pan seam.
+4. Per component: direction u(A) (circular mean in pan, mean tilt), horizontal extension nu(A) on
+   the parallel f2 = 0 (or the highest usable one when the scan stops below the horizon).
+   Components wider than tau_2 are split into pieces of at most nu*; openings narrower than the
+   robot are removed (tau_3, below).
+5. Utility phi = nu(A) rho(b*) (3.3); candidates sorted by utility, those the terrain map marks
+   not traversable dropped and reported.
+
+NaN cells (no measurement) are ignored in the statistics and never candidates or obstacles.
+``+inf`` cells (open space) count as ``open_range`` in the statistics and the utility and are
+always unexplored. Angles are radians; nu is reported both in cells (the thesis' count) and in
+radians (cells x pan step); the utility uses radians so it does not depend on the grid resolution.
+
+tau_3: the opening of a component is bounded on the horizon parallel by the two flanking obstacle
+points (the explored cell next to it, or the obstacle that blocks that column, or at tau_1 when
+neither exists). Their distance ``w = sqrt(dl^2 + dr^2 - 2 dl dr cos(delta))`` (law of cosines,
+``delta`` the pan angle between them) is the opening width; the component is removed when
+``w < robot_width``, i.e. when ``nu < tau_3(r) = 2 asin(robot_width / 2r)`` for flanks at range r.
+
+Blocking rule: the literal thesis rule (any lower cell with rho(b') < tau_1(b)) blocks every column
+whose lower parallels see the floor, so the default ``block_rule="ground_aware"`` does not count
+lower cells whose hit point lies within ``step_height`` of the ground plane ``z = -sensor_height``
+(sensor frame; the height is estimated from the lowest downward parallel unless given). Choose
+``block_rule="thesis"`` for the literal form.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bubble_explore import _core
+
+__all__ = [
+    "DirectionParams",
+    "Direction",
+    "DirectionsResult",
+    "find",
+    "find_numpy",
+]
+
+_STATUS = {0: "accepted", 1: "narrow", 2: "inaccessible"}
+_BLOCK_RULES = {"thesis": 0, "ground_aware": 1}
+
+
+@dataclass
+class DirectionParams:
+    """Parameters of :func:`find` (radians and metres).
+
+    f_h: highest tilt the robot can move along; robot_width: tau_3's width; tau2 / nu_star: split
+    components wider than tau2 into pieces of at most nu_star (pan angle on the horizon
+    parallel); open_range: what +inf stands for (None: the largest finite range); block_rule:
+    "ground_aware" or "thesis"; sensor_height: ground plane for "ground_aware" (None: estimated);
+    step_height: hit points lower than this above the ground are floor; connectivity: 4 or 8.
+    """
+
+    f_h: float = 0.0
+    robot_width: float = 0.6
+    tau2: float = math.pi / 2
+    nu_star: float = math.pi / 4
+    open_range: float | None = None
+    block_rule: str = "ground_aware"
+    sensor_height: float | None = None
+    step_height: float = 0.15
+    connectivity: int = 8
+
+    def _to_core(self) -> _core._DirectionParams:
+        p = _core._DirectionParams()
+        if self.block_rule not in _BLOCK_RULES:
+            raise ValueError(
+                f"block_rule must be one of {sorted(_BLOCK_RULES)}, got {self.block_rule!r}"
+            )
+        for name in ("f_h", "robot_width", "tau2", "nu_star", "step_height"):
+            setattr(p, name, _real(getattr(self, name), f"params.{name}"))
+        p.open_range = math.nan if self.open_range is None else _real(self.open_range, "open_range")
+        p.sensor_height = (
+            math.nan if self.sensor_height is None else _real(self.sensor_height, "sensor_height")
+        )
+        p.block_rule = _BLOCK_RULES[self.block_rule]
+        if isinstance(self.connectivity, bool) or not isinstance(self.connectivity, int):
+            raise TypeError("params.connectivity must be an int (4 or 8)")
+        p.connectivity = self.connectivity
+        return p
+
+
+@dataclass(frozen=True)
+class Direction:
+    """A candidate b* = [x u(A)] of one component (or one piece of a split component)."""
+
+    pan: float
+    tilt: float
+    pan_index: int
+    tilt_index: int
+    extension_cells: int
+    extension: float
+    range: float
+    utility: float
+    width: float
+    component: int
+    piece: int
+    pieces: int
+    status: str
+
+
+@dataclass
+class DirectionsResult:
+    """Every step of Figure 3.1, for drawing and inspection."""
+
+    tau1: np.ndarray  # (n_tilt,)
+    explored: np.ndarray  # (n_tilt, n_pan) bool
+    blocked: np.ndarray  # (n_tilt, n_pan) bool
+    binary: np.ndarray  # (n_tilt, n_pan) bool, kappa
+    labels: np.ndarray  # (n_tilt, n_pan) int32, 0 = background
+    num_components: int
+    horizon_row: int
+    open_range: float
+    sensor_height: float
+    directions: list = field(default_factory=list)  # accepted, utility descending
+    narrow: list = field(default_factory=list)
+    inaccessible: list = field(default_factory=list)
+
+    @property
+    def best(self) -> Direction | None:
+        return self.directions[0] if self.directions else None
+
+    @property
+    def pans(self) -> np.ndarray:
+        return np.array([d.pan for d in self.directions])
+
+    @property
+    def utilities(self) -> np.ndarray:
+        return np.array([d.utility for d in self.directions])
+
+
+def _real(value, name: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    return float(value)
+
+
+def _core_grid(grid):
+    if isinstance(grid, _core._BubbleGrid):
+        return grid
+    inner = getattr(grid, "_g", None)
+    if isinstance(inner, _core._BubbleGrid):
+        return inner
+    try:
+        return _core._BubbleGrid(
+            int(grid.n_pan), float(grid.tilt_min), float(grid.tilt_max), int(grid.n_tilt)
+        )
+    except AttributeError:
+        raise TypeError(f"grid must be a BubbleGrid, got {type(grid).__name__}") from None
+
+
+def _unpack(bubble, grid):
+    """(core grid, ranges) from a Bubble, or from a ranges array and a grid."""
+    if grid is None:
+        if not (hasattr(bubble, "ranges") and hasattr(bubble, "grid")):
+            raise TypeError(
+                "bubble must be a Bubble (with .ranges and .grid) or a ranges array with grid="
+            )
+        ranges, grid = bubble.ranges, bubble.grid
+    else:
+        ranges = bubble
+    g = _core_grid(grid)
+    arr = np.asarray(ranges)
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"ranges must be a real (float) array, got dtype {arr.dtype}")
+    if arr.shape != (g.n_tilt, g.n_pan):
+        raise ValueError(
+            f"ranges must have shape (n_tilt, n_pan) = ({g.n_tilt}, {g.n_pan}), got {arr.shape}"
+        )
+    return g, np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _traversable(traversable, n_pan: int) -> np.ndarray | None:
+    if traversable is None:
+        return None
+    t = getattr(traversable, "traversable", traversable)
+    t = np.asarray(t)
+    if t.dtype != np.bool_ and not np.issubdtype(t.dtype, np.integer):
+        raise TypeError(f"traversable must be a boolean array, got dtype {t.dtype}")
+    if t.shape != (n_pan,):
+        raise ValueError(
+            f"traversable must have shape ({n_pan},) (one flag per pan), got {t.shape}"
+        )
+    return np.ascontiguousarray(t != 0, dtype=np.uint8)
+
+
+def _direction(d: dict) -> Direction:
+    d = dict(d)
+    d["status"] = _STATUS[d["status"]]
+    return Direction(**d)
+
+
+def find(
+    bubble,
+    params: DirectionParams | None = None,
+    *,
+    grid=None,
+    traversable=None,
+) -> DirectionsResult:
+    """Candidate exploration directions of a bubble (thesis 3.2.1).
+
+    Parameters
+    ----------
+    bubble : Bubble or array (n_tilt, n_pan)
+        The bubble, or its ranges together with ``grid``.
+    params : DirectionParams, optional
+    grid : BubbleGrid, optional
+        Needed when ``bubble`` is a ranges array.
+    traversable : array (n_pan,) of bool, optional
+        Per-pan accessibility from the terrain map (or an object with a ``traversable``
+        attribute); directions whose pan is not traversable are moved to ``inaccessible``.
+
+    Raises ValueError for mismatched shapes, an all-NaN bubble or bad parameters; TypeError for
+    wrong types.
+    """
+    params = DirectionParams() if params is None else params
+    if not isinstance(params, DirectionParams):
+        raise TypeError(f"params must be a DirectionParams, got {type(params).__name__}")
+    g, ranges = _unpack(bubble, grid)
+    trav = _traversable(traversable, g.n_pan)
+    raw = _core._find_directions(g, ranges, params._to_core(), trav)
+    return DirectionsResult(
+        tau1=raw["tau1"],
+        explored=raw["explored"].astype(bool),
+        blocked=raw["blocked"].astype(bool),
+        binary=raw["binary"].astype(bool),
+        labels=raw["labels"],
+        num_components=raw["num_components"],
+        horizon_row=raw["horizon_row"],
+        open_range=raw["open_range"],
+        sensor_height=raw["sensor_height"],
+        directions=[_direction(d) for d in raw["directions"]],
+        narrow=[_direction(d) for d in raw["narrow"]],
+        inaccessible=[_direction(d) for d in raw["inaccessible"]],
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Reference implementation of the same rules with numpy + scipy.ndimage.label. Slower; used to
+# cross-check the core and as the benchmark's baseline.
+
+
+def find_numpy(
+    bubble, params: DirectionParams | None = None, *, grid=None, traversable=None
+) -> DirectionsResult:
+    from scipy import ndimage
+
+    params = DirectionParams() if params is None else params
+    g, r = _unpack(bubble, grid)
+    trav = _traversable(traversable, g.n_pan)
+    nt, n_pan = r.shape
+    step = 2 * math.pi / n_pan
+    tilts = np.asarray(g.tilts)
+    valid = ~np.isnan(r)
+    if not valid.any():
+        raise ValueError("the bubble has no valid cell (all NaN)")
+    finite = np.isfinite(r)
+    if params.open_range is not None:
+        open_range = float(params.open_range)
+    else:
+        open_range = float(r[finite].max()) if finite.any() else 1.0
+    v = np.where(np.isinf(r), open_range, r)
+    with np.errstate(invalid="ignore"):
+        cnt = valid.sum(axis=1)
+        vm = np.where(valid, v, np.nan)
+        ref = np.array([row[~np.isnan(row)][0] if c else np.nan for row, c in zip(vm, cnt)])
+        dev = vm - ref[:, None]
+        mean_dev = np.nansum(dev, axis=1) / np.maximum(cnt, 1)
+        var = np.maximum(0.0, np.nansum(dev * dev, axis=1) / np.maximum(cnt, 1) - mean_dev**2)
+        tau1 = np.where(cnt > 0, ref + mean_dev + np.sqrt(var), np.nan)
+
+    sensor_height = math.nan
+    if params.block_rule == "ground_aware":
+        if params.sensor_height is not None:
+            sensor_height = float(params.sensor_height)
+        else:
+            for j in range(nt):
+                if not tilts[j] < -1e-9:
+                    break
+                h = -r[j][finite[j]] * math.sin(tilts[j])
+                if h.size:
+                    sensor_height = float(np.sort(h)[h.size // 2])
+                    break
+    accessible = (tilts <= params.f_h + 1e-9) & ~np.isnan(tau1)
+    usable = np.flatnonzero(accessible)
+    hr = -1
+    for j in usable:
+        if hr < 0 or abs(tilts[j]) < abs(tilts[hr]) - 1e-9:
+            hr = j
+    with np.errstate(invalid="ignore"):
+        explored = finite & (r <= tau1[:, None]) & accessible[:, None]
+        if math.isnan(sensor_height):
+            obstacle = finite
+        else:
+            z = r * np.sin(tilts)[:, None]
+            obstacle = finite & (z > -sensor_height + params.step_height)
+    obs_r = np.where(obstacle, r, np.inf)
+    below = np.vstack([np.full((1, n_pan), np.inf), np.minimum.accumulate(obs_r, axis=0)[:-1]])
+    blocked = (below < tau1[:, None]) & accessible[:, None]
+    binary = accessible[:, None] & valid & ~explored & ~blocked
+
+    structure = np.ones((3, 3)) if params.connectivity == 8 else None
+    lab, n_raw = ndimage.label(binary, structure=structure)
+    parent = list(range(n_raw + 1))
+
+    def root(a):
+        while parent[a] != a:
+            a = parent[a]
+        return a
+
+    for j in range(nt):
+        a = lab[j, -1]
+        if not a:
+            continue
+        for dj in (-1, 0, 1) if params.connectivity == 8 else (0,):
+            jj = j + dj
+            if 0 <= jj < nt and lab[jj, 0]:
+                ra, rb = root(a), root(lab[jj, 0])
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    roots = np.array([root(a) for a in range(n_raw + 1)])
+    merged = roots[lab]
+    uniq, first = np.unique(merged.ravel(), return_index=True)
+    order = uniq[np.argsort(first)]
+    order = order[order != 0]
+    remap = np.zeros(n_raw + 1, dtype=np.int32)
+    remap[order] = np.arange(1, order.size + 1)
+    labels = remap[merged].astype(np.int32)
+
+    # Opening flanks on the horizon parallel.
+    ch = math.cos(tilts[hr]) if hr >= 0 else 1.0
+    if hr >= 0:
+        below_arg = np.where(obstacle, r, np.inf)[:hr]
+        if hr > 0:
+            jmin = np.argmin(below_arg, axis=0)
+            blocker = r[jmin, np.arange(n_pan)] * np.cos(tilts[jmin])
+        else:
+            blocker = np.full(n_pan, np.nan)
+
+    def flank(k):
+        if explored[hr, k]:
+            return r[hr, k] * ch
+        if blocked[hr, k] and np.isfinite(blocker[k]):
+            return blocker[k]
+        return tau1[hr] * ch
+
+    def describe(jj, kk, label, ref):
+        rel = ((kk - ref) % n_pan) * step
+        mrel = math.atan2(np.sin(rel).sum(), np.cos(rel).sum())
+        pan_index = int((ref + math.floor(mrel / step + 0.5 + 1e-9)) % n_pan)
+        pan = math.fmod(ref * step + mrel + 4 * math.pi, 2 * math.pi)
+        tilt = float(tilts[jj].mean())
+        if nt == 1:
+            ti = 0
+        else:
+            ti = int(np.clip(round((tilt - g.tilt_min) / g.tilt_step), 0, nt - 1))
+        ext = int((jj == hr).sum())
+        rs = r[ti, pan_index]
+        if np.isnan(rs):
+            vals = v[jj, kk][valid[jj, kk]]
+            rho = float(vals.mean()) if vals.size else math.nan
+        else:
+            rho = float(v[ti, pan_index])
+        return dict(
+            pan=pan, tilt=tilt, pan_index=pan_index, tilt_index=ti, extension_cells=ext,
+            extension=ext * step, range=rho, utility=ext * step * rho, width=0.0,
+            component=label, piece=0, pieces=1,
+        )  # fmt: skip
+
+    dirs, narrow, inacc = [], [], []
+    jj_all, kk_all = np.nonzero(labels)
+    lab_flat = labels[jj_all, kk_all]
+    sort = np.argsort(lab_flat, kind="stable")
+    bounds = np.searchsorted(lab_flat[sort], np.arange(1, order.size + 2))
+    for c in range(1, order.size + 1):
+        sel = sort[bounds[c - 1] : bounds[c]]
+        jj, kk = jj_all[sel], kk_all[sel]
+        cols = np.sort(kk[jj == hr]) if hr >= 0 else np.array([], dtype=int)
+        if cols.size == 0:
+            d = describe(jj, kk, c, kk[0])
+            d["status"] = 1
+            narrow.append(d)
+            continue
+        start, length, width = 0, n_pan, math.inf
+        if cols.size < n_pan:
+            gaps = np.diff(np.append(cols, cols[0] + n_pan))
+            bi = int(np.argmax(gaps))
+            start = int(cols[(bi + 1) % cols.size])
+            length = (int(cols[bi]) - start) % n_pan + 1
+            if length < n_pan:
+                dl, dr = flank((start - 1) % n_pan), flank((start + length) % n_pan)
+                delta = (length + 1) * step
+                width = (
+                    dl + dr
+                    if delta >= math.pi
+                    else math.sqrt(max(0.0, dl * dl + dr * dr - 2 * dl * dr * math.cos(delta)))
+                )
+        if length == n_pan:
+            start = (int(np.nanargmin(v[hr])) + 1) % n_pan
+        nu = cols.size * step
+        if width < params.robot_width:
+            d = describe(jj, kk, c, start)
+            d["width"], d["status"] = width, 1
+            narrow.append(d)
+            continue
+        pieces = math.ceil(nu / params.nu_star - 1e-9) if nu > params.tau2 else 1
+        off = (kk - start) % n_pan
+        if pieces == 1:
+            part = np.zeros(kk.size, dtype=int)
+        else:
+            part = np.where(
+                off < length,
+                np.minimum(pieces - 1, off * pieces // length),
+                np.where(off - length < n_pan - off, pieces - 1, 0),
+            )
+        for p in range(pieces):
+            m = part == p
+            if not m.any():
+                continue
+            d = describe(jj[m], kk[m], c, start)
+            d.update(width=width, piece=p, pieces=pieces)
+            if trav is not None and trav[d["pan_index"]] == 0:
+                d["status"] = 2
+                inacc.append(d)
+            else:
+                d["status"] = 0
+                dirs.append(d)
+    dirs.sort(key=lambda d: (-d["utility"], d["pan_index"]))
+    return DirectionsResult(
+        tau1=tau1,
+        explored=explored,
+        blocked=blocked,
+        binary=binary,
+        labels=labels,
+        num_components=int(order.size),
+        horizon_row=int(hr),
+        open_range=open_range,
+        sensor_height=sensor_height,
+        directions=[_direction(d) for d in dirs],
+        narrow=[_direction(d) for d in narrow],
+        inaccessible=[_direction(d) for d in inacc],
+    )
