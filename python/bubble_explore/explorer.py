@@ -1,0 +1,778 @@
+"""Single-robot exploration with a bubble space topological map (thesis 3.2.2-3.4).
+
+:class:`Explorer` is the algorithm: one decision at a time, nothing about how moves happen.
+``decide()`` returns the next :class:`Action` (explore a direction, or back-track along the map),
+the caller drives the robot and senses, and ``on_arrival(obs, motion)`` folds the new place into
+the map (pose update 3.12-3.14, pose correction 3.3, node assigner 3.15, pruning 3.3.4). A team
+simulation drives several explorers event by event; ``utility`` is the strategy hook (the
+multi-robot utility of 4.1 replaces it).
+
+:func:`run` is the pipeline: it iterates decide / drive / sense / on_arrival over a
+:class:`Backend` (a simulator, a nearest-scan dataset, the Hokuyo mode), saves the map after every
+place, and resumes from a saved map. Noise is reseeded per move from (seed, move), so a resumed
+run repeats an uninterrupted one bit for bit.
+
+Choices (documented, configurable in :class:`bubble_explore.config.ExplorerConfig`):
+- step: the prespecified ``step_m`` capped by the free range ahead minus ``margin_m``; a
+  direction with less than ``min_step_m`` of free range is marked failed without moving.
+- back-tracking ``thesis``: return to the previous node on the depth-first stack, node by node;
+  ``skip`` (default): drop stacked nodes that have nothing left and drive the shortest known path
+  to the deepest one that has. Both end at the mother node when nothing is left.
+- a back-track that arrives where the map says re-localizes on that node (the topological
+  assumption of 3.2.2: the robot recognizes visited places).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from bubble_explore.config import ExploreConfig
+from bubble_explore.topomap import (
+    Candidate,
+    Status,
+    TopoMap,
+    bubble_descriptor,
+    wrap_angle,
+)
+
+# --- what the explorer consumes
+
+
+@dataclass
+class Observation:
+    """One bubble at the robot's base: ranges (n_tilt, n_pan) in the robot frame (pan 0 =
+    forward, CCW), rows ascending tilt; NaN = no measurement, +inf = open space."""
+
+    ranges: np.ndarray
+    pans: np.ndarray
+    tilts: np.ndarray
+    bubble: object = None  # the bubble_explore.Bubble, when one was built
+    true_pose: np.ndarray | None = None  # simulator truth, for evaluation only
+    max_range: float = 30.0
+    sensor_height: float = 0.6
+
+    def __post_init__(self):
+        r = np.asarray(self.ranges, dtype=np.float64)
+        if r.ndim != 2:
+            raise ValueError(f"ranges: expected (n_tilt, n_pan), got shape {r.shape}")
+        self.pans = np.asarray(self.pans, dtype=np.float64).reshape(-1)
+        self.tilts = np.asarray(self.tilts, dtype=np.float64).reshape(-1)
+        if r.shape != (self.tilts.size, self.pans.size):
+            raise ValueError(
+                f"ranges: shape {r.shape} does not match (n_tilt={self.tilts.size}, "
+                f"n_pan={self.pans.size})"
+            )
+        self.ranges = r
+
+
+@dataclass
+class Motion:
+    """What driving an action did. ``odometry`` = (measured rotation, measured distance)."""
+
+    ok: bool
+    odometry: tuple
+    reason: str = ""
+    true_pose: np.ndarray | None = None
+    time_s: float = 0.0
+
+
+@dataclass
+class Action:
+    kind: str  # "explore" | "backtrack"
+    from_node: int
+    heading: float  # map-frame heading to drive, rad
+    distance: float  # m
+    candidate: int | None = None  # index into the node's candidates (explore)
+    target: int | None = None  # next node (backtrack)
+    goal: int | None = None  # final node of the back-track
+
+
+class Backend(Protocol):
+    """A robot in a world: drives actions and senses bubbles."""
+
+    def sense(self) -> Observation: ...
+
+    def drive(self, dalpha: float, distance: float) -> Motion: ...
+
+    def reseed(self, seed: int, move: int, phase: int) -> None: ...
+
+    def get_state(self) -> dict: ...
+
+    def set_state(self, state: dict) -> None: ...
+
+
+DirectionFinder = Callable[[Observation], list]  # -> [(pan, utility), ...]
+PoseCorrector = Callable[[Observation, Observation, np.ndarray], np.ndarray]
+
+
+# --- default components (the real modules)
+
+
+def default_directions(config: ExploreConfig) -> DirectionFinder:
+    """Candidate directions from ``bubble_explore.directions.find`` (3.2.1)."""
+    from bubble_explore import directions as dmod
+
+    robot = config.robot
+
+    def find(obs: Observation) -> list:
+        bubble = obs.bubble if obs.bubble is not None else _as_bubble(obs)
+        params = _direction_params(dmod, robot, obs)
+        res = dmod.find(bubble, params)
+        out = []
+        for d in _get(res, "directions"):
+            out.append((float(_get(d, "pan")), float(_get(d, "utility"))))
+        return out
+
+    return find
+
+
+def _direction_params(dmod, robot, obs):
+    kw = dict(
+        robot_width=robot.width_m,
+        sensor_height=obs.sensor_height,
+        step_height=robot.max_step_height_m,
+        open_range=obs.max_range,
+    )
+    cls = getattr(dmod, "DirectionParams", None)
+    if cls is None:
+        return kw
+    try:
+        return cls(**kw)
+    except TypeError:
+        p = cls()
+        for k, v in kw.items():
+            if hasattr(p, k):
+                setattr(p, k, v)
+        return p
+
+
+def _get(obj, name):
+    if isinstance(obj, dict):
+        return obj[name]
+    return getattr(obj, name)
+
+
+def _as_bubble(obs: Observation):
+    from bubble_explore.bubble import Bubble, BubbleGrid
+
+    grid = BubbleGrid(obs.pans.size, float(obs.tilts[0]), float(obs.tilts[-1]), obs.tilts.size)
+    return Bubble.from_ranges(obs.ranges, grid)
+
+
+def default_pose_corrector() -> PoseCorrector:
+    """Pose correction (3.3) by ``bubble_explore.pose.align``: the bubble seen before the move
+    aligned to the one after, started from odometry; returns the corrected (dx, dy, dalpha) of
+    the new base in the old base's frame."""
+    from bubble_explore import pose as pmod
+
+    def correct(prev: Observation, new: Observation, odom: np.ndarray) -> np.ndarray:
+        a = prev.bubble if prev.bubble is not None else _as_bubble(prev)
+        b = new.bubble if new.bubble is not None else _as_bubble(new)
+        res = pmod.align(a, b, initial=tuple(float(v) for v in odom))
+        arr = np.asarray(
+            [_get(res, k) for k in ("dx", "dy", "dalpha")]
+            if not isinstance(res, (tuple, list, np.ndarray))
+            else res,
+            dtype=np.float64,
+        ).reshape(3)
+        if not np.all(np.isfinite(arr)):
+            return odom
+        return arr
+
+    return correct
+
+
+# --- geometry helpers
+
+
+def free_range(obs: Observation, pan: float, config: ExploreConfig) -> float:
+    """Horizontal free distance along ``pan`` (robot frame): the nearest obstacle point in a
+    corridor of the robot's width. A point is an obstacle when a horizontal-or-upward ray hits
+    it, or when it stands higher than ``max_step_height`` plus what the steepest climbable slope
+    rises over its distance. +inf when the corridor is clear as far as the bubble sees."""
+    robot = config.robot
+    r = obs.ranges
+    ok = np.isfinite(r)
+    if not ok.any():
+        return math.inf
+    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)[ok]
+    pan_g = np.broadcast_to(obs.pans[None, :], r.shape)[ok]
+    rr = r[ok]
+    dh = rr * np.cos(tilt)
+    z = obs.sensor_height + rr * np.sin(tilt)  # height above the robot's ground
+    fwd = dh * np.cos(pan_g - pan)
+    lat = dh * np.sin(pan_g - pan)
+    slope = math.tan(math.radians(robot.max_slope_deg))
+    obstacle = (tilt >= -1e-9) | (z > robot.max_step_height_m + np.maximum(fwd, 0.0) * slope)
+    sel = obstacle & (fwd > 0.05) & (np.abs(lat) < 0.5 * robot.width_m)
+    if not sel.any():
+        return math.inf
+    return float(fwd[sel].min())
+
+
+def footprint(obs: Observation, pose, max_points: int = 360) -> np.ndarray | None:
+    """Ground ring seen by the highest usable tilt parallel (thesis 3.4.1 area), map frame.
+
+    Downward cells hit the ground at r cos(f2); +inf cells count as the max-range circle (for
+    a downward parallel: where the ray would meet flat ground); NaN pans are left out."""
+    r = obs.ranges
+    usable = [
+        j for j in range(r.shape[0]) if obs.tilts[j] <= 1e-9 and np.isfinite(r[j]).mean() > 0.3
+    ]
+    usable += [
+        j for j in range(r.shape[0]) if obs.tilts[j] <= 1e-9 and (~np.isnan(r[j])).mean() > 0.5
+    ]
+    if not usable:
+        return None
+    j = max(usable)
+    row = r[j].copy()
+    t = obs.tilts[j]
+    open_d = obs.max_range * math.cos(t)
+    if t < -1e-9:
+        open_d = min(open_d, obs.sensor_height / math.tan(-t))
+    d = np.where(np.isposinf(row), open_d, row * math.cos(t))
+    keep = np.isfinite(d)
+    if keep.sum() < 3:
+        return None
+    pans = obs.pans[keep]
+    d = d[keep]
+    if d.size > max_points:
+        idx = np.linspace(0, d.size - 1, max_points).round().astype(int)
+        pans, d = pans[idx], d[idx]
+    x, y, a = (float(v) for v in pose)
+    ang = pans + a
+    return np.stack([x + d * np.cos(ang), y + d * np.sin(ang)], axis=1).astype(np.float32)
+
+
+def compose(pose, delta) -> np.ndarray:
+    """pose (+) delta, delta = (dx, dy, dalpha) in pose's frame."""
+    x, y, a = pose
+    dx, dy, da = delta
+    c, s = math.cos(a), math.sin(a)
+    return np.array([x + c * dx - s * dy, y + s * dx + c * dy, wrap_angle(a + da)])
+
+
+# --- the algorithm
+
+
+@dataclass
+class ClosureRecord:
+    """One node-assignment decision, with the truth for evaluating loop closures."""
+
+    move: int
+    assigned: int | None
+    nearest: int | None
+    distance_m: float
+    descriptor_distance: float
+    rejected_by_descriptor: bool
+    true_pose: list | None = None
+
+
+class Explorer:
+    """Local (3.2.1) + depth-first global exploration (3.2.2) on a :class:`TopoMap`."""
+
+    def __init__(
+        self,
+        config: ExploreConfig | None = None,
+        start_pose=(0.0, 0.0, 0.0),
+        directions: DirectionFinder | None = None,
+        corrector: PoseCorrector | None = None,
+        utility: Callable[[Explorer, int, Candidate], float] | None = None,
+        slope_fn: Callable[[Observation], dict] | None = None,
+        robot_id: int = 0,
+    ):
+        self.config = config or ExploreConfig()
+        m = self.config.map
+        self.map = TopoMap(
+            tau_p=m.tau_p_m,
+            use_descriptor=m.use_descriptor,
+            descriptor_threshold=m.descriptor_threshold,
+            prune_angle=math.radians(m.prune_angle_deg),
+        )
+        self.pose = np.asarray(start_pose, dtype=np.float64).reshape(3).copy()
+        self.directions = directions
+        self.corrector = corrector
+        self.utility = utility
+        self.slope_fn = slope_fn
+        self.robot_id = robot_id
+        self.current: int | None = None
+        self.stack: list = []
+        self.pending: Action | None = None
+        self.done = False
+        self.moves = 0
+        self.closures: list = []
+        self.decision_s: list = []
+        self.log: list = []  # one entry per base: estimated and true pose, node, kind
+        self._last_obs: Observation | None = None
+
+    # building places
+    def _make_place(self, obs: Observation) -> int:
+        cfg = self.config
+        m = cfg.map
+        desc = bubble_descriptor(
+            obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
+        )
+        cands = []
+        if self.directions is not None:
+            for pan, util in self.directions(obs):
+                if util < cfg.explorer.min_utility:
+                    continue
+                fr = free_range(obs, pan, cfg)
+                cands.append(
+                    Candidate(
+                        heading=wrap_angle(self.pose[2] + pan),
+                        utility=float(util),
+                        free_range=fr,
+                        pan=float(pan),
+                    )
+                )
+        slope = {}
+        if self.slope_fn is not None:
+            slope = {k: np.asarray(v) for k, v in self.slope_fn(obs).items()}
+        i = self.map.add_place(
+            self.pose,
+            candidates=cands,
+            descriptor=desc,
+            slope=slope,
+            ranges=obs.ranges.astype(np.float32) if m.keep_bubbles else None,
+            footprint=footprint(obs, self.pose),
+            true_pose=None if obs.true_pose is None else np.asarray(obs.true_pose, float).copy(),
+            robot=self.robot_id,
+        )
+        return i
+
+    def start(self, obs: Observation) -> int:
+        """The first place: the mother node."""
+        if self.current is not None:
+            raise RuntimeError("start: the explorer has already started")
+        i = self._make_place(obs)
+        self.current = i
+        self.stack = [i]
+        self._last_obs = obs
+        self._log(obs, i, "start")
+        return i
+
+    def _log(self, obs, node, kind):
+        self.log.append(
+            {
+                "move": self.moves,
+                "node": node,
+                "kind": kind,
+                "pose": [float(v) for v in self.pose],
+                "true_pose": None if obs.true_pose is None else [float(v) for v in obs.true_pose],
+            }
+        )
+
+    # deciding
+    def _utility(self, i: int, cand: Candidate) -> float:
+        if self.utility is None:
+            return cand.utility
+        return float(self.utility(self, i, cand))
+
+    def decide(self) -> Action | None:
+        """The next action, or None when exploration is finished (back at the mother node with
+        no unexplored direction left)."""
+        if self.current is None:
+            raise RuntimeError("decide: call start(obs) first")
+        if self.done:
+            return None
+        t0 = time.perf_counter()
+        try:
+            act = self._decide()
+        finally:
+            self.decision_s.append(time.perf_counter() - t0)
+        self.pending = act
+        if act is None:
+            self.done = True
+        return act
+
+    def _decide(self) -> Action | None:
+        ex = self.config.explorer
+        i = self.current
+        p = self.map.place(i)
+        while True:  # local step: best unexplored direction with room to move
+            self.map.prune(i, ex.step_m, ex.margin_m)
+            k = self.map.best_candidate(i, lambda n, c: self._utility(n, c))
+            if k is None:
+                break
+            cand = p.candidates[k]
+            d = min(ex.step_m, cand.free_range - ex.margin_m)
+            if d < ex.min_step_m:
+                cand.status = Status.FAILED
+                continue
+            cand.status = Status.TAKEN
+            return Action("explore", i, cand.heading, float(d), candidate=k)
+        # global step: back-track
+        while True:
+            goal = self._backtrack_goal()
+            if goal is None:
+                return None
+            try:
+                path = self.map.path(i, goal)
+            except Exception:  # unreachable over the usable edges: give that node up
+                if goal in self.stack:
+                    self.stack.remove(goal)
+                if goal == self.map.mother and i != goal:
+                    return None
+                continue
+            nxt = path[1]
+            d = self.map.place(nxt).c - self.pose[:2]
+            return Action(
+                "backtrack",
+                i,
+                float(math.atan2(d[1], d[0])),
+                float(np.hypot(*d)),
+                target=int(nxt),
+                goal=int(goal),
+            )
+
+    def _backtrack_goal(self) -> int | None:
+        i = self.current
+        ex = self.config.explorer
+        if self.stack and self.stack[-1] == i:
+            self.stack.pop()
+        if ex.backtrack == "skip":
+            while self.stack:
+                top = self.stack[-1]
+                self.map.prune(top, ex.step_m, ex.margin_m)
+                if self.map.place(top).unexplored():
+                    break
+                self.stack.pop()
+        if self.stack:
+            return self.stack[-1]
+        if i == self.map.mother:
+            return None
+        self.stack = [self.map.mother]
+        return self.map.mother
+
+    # arriving
+    def on_arrival(self, obs: Observation, motion: Motion) -> int:
+        """Fold the place reached by the pending action into the map; returns its node."""
+        act = self.pending
+        if act is None:
+            raise RuntimeError("on_arrival: no pending action (call decide first)")
+        self.pending = None
+        self.moves += 1
+        prev_pose = self.pose.copy()
+        # 3.12-3.14: dead reckoning from the measured rotation and distance
+        # the rotation happens first, then a straight move along the new heading
+        dalpha, dist = (float(v) for v in motion.odometry)
+        odom = np.array([dist * math.cos(dalpha), dist * math.sin(dalpha), dalpha])
+        delta = odom
+        if (
+            self.corrector is not None
+            and self.config.explorer.pose_correction == "align"
+            and self._last_obs is not None
+        ):
+            delta = np.asarray(self.corrector(self._last_obs, obs, odom), dtype=np.float64)
+        self.pose = compose(prev_pose, delta)
+        src = act.from_node
+
+        if act.kind == "explore":
+            cand = self.map.place(src).candidates[act.candidate]
+            if not motion.ok:
+                cand.status = Status.FAILED
+        node = self._assign(obs, act)
+        if act.kind == "explore":
+            cand = self.map.place(src).candidates[act.candidate]
+            if node != src:
+                cand.target = node
+        if node != src:
+            self.map.add_edge(src, node, traversed=True)
+        elif act.kind == "backtrack" and not motion.ok and act.target is not None:
+            self.map.mark_edge_failed(src, act.target)
+        self.current = node
+        if not self.stack or self.stack[-1] != node:
+            if act.kind == "explore" or self.map.place(node).unexplored():
+                self.stack.append(node)
+        self._last_obs = obs
+        self._log(obs, node, act.kind)
+        return node
+
+    def _assign(self, obs: Observation, act: Action) -> int:
+        m = self.config.map
+        desc = bubble_descriptor(
+            obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
+        )
+        if act.kind == "backtrack" and act.target is not None:
+            tgt = self.map.place(act.target)
+            if np.hypot(*(self.pose[:2] - tgt.c)) <= 2.0 * self.map.tau_p:
+                tgt.visits += 1
+                self.pose[:2] = tgt.c  # re-localize on the known place
+                return act.target
+        a = self.map.assign(self.pose, desc)
+        self.closures.append(
+            ClosureRecord(
+                self.moves,
+                a.node,
+                a.nearest,
+                a.distance_m,
+                a.descriptor_distance,
+                a.rejected_by_descriptor,
+                None if obs.true_pose is None else [float(v) for v in obs.true_pose],
+            )
+        )
+        if a.node is not None:
+            self.map.place(a.node).visits += 1
+            return a.node
+        return self._make_place(obs)
+
+    # state for resume
+    def state(self) -> dict:
+        return {
+            "pose": [float(v) for v in self.pose],
+            "current": self.current,
+            "stack": list(self.stack),
+            "done": self.done,
+            "moves": self.moves,
+            "log": self.log,
+            "closures": [c.__dict__ for c in self.closures],
+            "decision_s": list(self.decision_s),
+        }
+
+    def load_state(self, st: dict, tmap: TopoMap) -> None:
+        self.map = tmap
+        self.pose = np.array(st["pose"], dtype=np.float64)
+        self.current = st["current"]
+        self.stack = list(st["stack"])
+        self.done = bool(st["done"])
+        self.moves = int(st["moves"])
+        self.log = list(st["log"])
+        self.closures = [ClosureRecord(**c) for c in st["closures"]]
+        self.decision_s = list(st["decision_s"])
+
+
+# --- the pipeline
+
+
+@dataclass
+class RunResult:
+    explorer: Explorer
+    path: np.ndarray  # (K, 3) true poses at each base (estimated where no truth)
+    estimated_path: np.ndarray
+    time_s: float
+    path_length_m: float
+    failed_moves: int = 0
+    stats: dict = field(default_factory=dict)
+
+
+def run(
+    explorer: Explorer,
+    backend: Backend,
+    seed: int = 0,
+    out=None,
+    resume: bool = False,
+    progress: Callable[[Explorer], None] | None = None,
+    stop_after: int | None = None,
+) -> RunResult:
+    """Explore until done (or ``max_moves``), saving the map in ``out`` after every place.
+
+    With ``resume`` and a map in ``out``, carry on from it. ``stop_after`` ends the run after
+    that many moves of this call (for tests of interruption)."""
+    from pathlib import Path
+
+    from bubble_explore.topomap import MAP_JSON
+
+    out = Path(out) if out is not None else None
+    extra = {"time_s": 0.0, "path_length_m": 0.0, "failed_moves": 0}
+    if resume and out is not None and (out / MAP_JSON).is_file():
+        tmap, saved = TopoMap.load(out)
+        explorer.load_state(saved["explorer"], tmap)
+        backend.set_state(saved["backend"])
+        extra.update(saved["run"])
+        backend.reseed(seed, explorer.moves, 1)
+        explorer._last_obs = backend.sense()  # the same bubble as before the interruption
+    else:
+        backend.reseed(seed, 0, 1)
+        explorer.start(backend.sense())
+        _save(explorer, backend, out, extra)
+    limit = explorer.config.explorer.max_moves
+    n = 0
+    while explorer.moves < limit and (stop_after is None or n < stop_after):
+        act = explorer.decide()
+        if act is None:
+            break
+        backend.reseed(seed, explorer.moves + 1, 0)
+        motion = backend.drive(wrap_angle(act.heading - explorer.pose[2]), act.distance)
+        backend.reseed(seed, explorer.moves + 1, 1)
+        obs = backend.sense()
+        explorer.on_arrival(obs, motion)
+        extra["time_s"] += float(motion.time_s)
+        extra["path_length_m"] += float(motion.odometry[1])
+        extra["failed_moves"] += int(not motion.ok)
+        _save(explorer, backend, out, extra)
+        n += 1
+        if progress is not None:
+            progress(explorer)
+    est = np.array([e["pose"] for e in explorer.log])
+    tru = np.array(
+        [e["true_pose"] if e["true_pose"] is not None else e["pose"] for e in explorer.log]
+    )
+    return RunResult(
+        explorer,
+        tru,
+        est,
+        extra["time_s"],
+        extra["path_length_m"],
+        extra["failed_moves"],
+    )
+
+
+def _save(explorer, backend, out, extra):
+    if out is None:
+        return
+    explorer.map.save(
+        out, extra={"explorer": explorer.state(), "backend": backend.get_state(), "run": extra}
+    )
+
+
+# --- the top-level entry point
+
+
+@dataclass
+class ExploreResult:
+    """What ``explore`` returns: per robot the true path (K, 3) and the estimated one, the
+    topological map (``graph``: the TopoMap of robot 0, ``maps``: all), and the metrics."""
+
+    paths: list
+    estimated_paths: list
+    graph: TopoMap
+    maps: list
+    metrics: dict
+    runs: list = field(default_factory=list)
+
+
+def coverage_polygons(tmap: TopoMap, truth: bool = False) -> list:
+    """Per-place ground polygons (thesis 3.4.1 area) in the map frame, or re-posed at the
+    simulator's true pose (``truth``) for the true coverage."""
+    from shapely.geometry import Polygon
+
+    polys = []
+    for p in tmap.places():
+        if p.footprint is None or len(p.footprint) < 3:
+            continue
+        fp = np.asarray(p.footprint, dtype=np.float64)
+        if truth and p.true_pose is not None:
+            rel = fp - p.pose[:2]
+            da = p.true_pose[2] - p.pose[2]
+            c, s = math.cos(da), math.sin(da)
+            fp = rel @ np.array([[c, s], [-s, c]]) + p.true_pose[:2]
+        poly = Polygon(fp).buffer(0)
+        if not poly.is_empty:
+            polys.append(poly)
+    return polys
+
+
+def map_metrics(runs: list, world=None) -> dict:
+    """coverage_m2 (thesis style, map frame), true coverage (re-posed at the true poses,
+    clipped to the world's free area when it has one), places, path length, mission time."""
+    from shapely.ops import unary_union
+
+    maps = [r.explorer.map for r in runs]
+    est = unary_union([g for m in maps for g in coverage_polygons(m)])
+    tru = unary_union([g for m in maps for g in coverage_polygons(m, truth=True)])
+    free = None
+    if world is not None and hasattr(world, "free_polygon"):
+        free = world.free_polygon()
+    true_m2 = float(tru.intersection(free).area) if free is not None else float(tru.area)
+    return {
+        "coverage_m2": float(est.area),
+        "true_coverage_m2": true_m2,
+        "covered_fraction": (true_m2 / float(free.area)) if free is not None else math.nan,
+        "places": int(sum(len(m) for m in maps)),
+        "visits": int(sum(len(r.explorer.log) for r in runs)),
+        "moves": int(sum(r.explorer.moves for r in runs)),
+        "path_length_m": float(sum(r.path_length_m for r in runs)),
+        "time_s": float(max((r.time_s for r in runs), default=0.0)),
+        "failed_moves": int(sum(r.failed_moves for r in runs)),
+        "map_bytes": int(sum(m.nbytes() for m in maps)),
+        "decision_s_mean": float(
+            np.mean([t for r in runs for t in r.explorer.decision_s] or [math.nan])
+        ),
+    }
+
+
+def check_start(world, start) -> np.ndarray:
+    """A start pose (x, y[, alpha]) as an array; ValueError when it lies outside the world or
+    inside an obstacle."""
+    try:
+        s = np.asarray(start, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise TypeError(f"starts: expected (x, y[, alpha]) numbers, got {start!r}") from None
+    if s.size not in (2, 3) or not np.all(np.isfinite(s)):
+        raise ValueError(f"starts: expected finite (x, y[, alpha]), got {start!r}")
+    if s.size == 2:
+        s = np.append(s, 0.0)
+    b = getattr(world, "bounds", None)
+    if b is not None:
+        xmin, xmax, ymin, ymax = (float(v) for v in b)
+        if not (xmin <= s[0] <= xmax and ymin <= s[1] <= ymax):
+            raise ValueError(
+                f"starts: ({s[0]:g}, {s[1]:g}) is outside the world "
+                f"(x in [{xmin:g}, {xmax:g}], y in [{ymin:g}, {ymax:g}])"
+            )
+    free = getattr(world, "is_free", None)
+    if free is not None and not free(float(s[0]), float(s[1])):
+        raise ValueError(f"starts: ({s[0]:g}, {s[1]:g}) is inside an obstacle or not traversable")
+    return s
+
+
+def explore(
+    world,
+    starts=((0.0, 0.0, 0.0),),
+    robots: int = 1,
+    seed: int = 0,
+    config: ExploreConfig | None = None,
+    out=None,
+    resume: bool = False,
+    progress=None,
+    backend_factory=None,
+    directions: DirectionFinder | None = None,
+    corrector: PoseCorrector | None = "default",
+) -> ExploreResult:
+    """Explore ``world`` (a name, a world file, a world object or a nearest-scan dataset) from
+    ``starts`` and return paths, the topological map and metrics.
+
+    ``backend_factory(world, start, config, seed)`` builds the robot-in-world; by default it is
+    chosen from ``config.sensor.mode`` (laser3d, dataset, hokuyo). ``robots > 1`` hands over
+    to ``bubble_explore.team``."""
+    from pathlib import Path
+
+    config = config or ExploreConfig()
+    if not isinstance(robots, int) or robots < 1:
+        raise ValueError(f"robots: expected an int >= 1, got {robots!r}")
+    if robots > 1:
+        from bubble_explore import team
+
+        return team.explore(
+            world, starts=starts, robots=robots, seed=seed, config=config, out=out,
+            progress=progress,
+        )  # fmt: skip
+    if isinstance(starts, np.ndarray):
+        starts = starts.tolist()
+    starts = list(starts)
+    if len(starts) < 1:
+        raise ValueError("starts: need one start pose per robot")
+    if np.ndim(starts[0]) == 0:  # a single (x, y, a)
+        starts = [starts]
+    if backend_factory is None:
+        from bubble_explore import backends
+
+        world = backends.resolve_world(world, config)
+        backend_factory = backends.make_backend
+    start = check_start(world, starts[0])
+    backend = backend_factory(world, start, config, seed)
+    if directions is None:
+        directions = default_directions(config)
+    if corrector == "default":
+        corrector = default_pose_corrector() if config.explorer.pose_correction == "align" else None
+    ex = Explorer(config, start, directions=directions, corrector=corrector)
+    res = run(ex, backend, seed=seed, out=Path(out) if out else None, resume=resume,
+              progress=progress)  # fmt: skip
+    metrics = map_metrics([res], world)
+    return ExploreResult([res.path], [res.estimated_path], ex.map, [ex.map], metrics, [res])
