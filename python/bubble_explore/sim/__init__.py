@@ -41,3 +41,7 @@ __all__ = [
 from bubble_explore.sim.sensors import Hokuyo, Laser3D  # noqa: E402
 
 __all__ += ["Hokuyo", "Laser3D"]
+
+from bubble_explore.sim.robot import MotionResult, Robot  # noqa: E402
+
+__all__ += ["MotionResult", "Robot"]
