@@ -1,0 +1,211 @@
+"""Local slope map and terrain map (thesis chapter 2) against the exact two-plane world."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bubble_explore import Bubble, BubbleGrid
+from bubble_explore import terrain as T
+
+DEG = math.pi / 180
+GRID = BubbleGrid(72, -80 * DEG, -1 * DEG, 159)  # 5 deg pans, 0.5 deg tilts
+
+
+def _bubble(grid=GRID, **kw):
+    theta, lambda1, h = kw.pop("theta"), kw.pop("lambda1"), kw.pop("h")
+    r = T.two_plane_world_ranges(grid, theta, lambda1, h, **kw)
+    return Bubble.from_ranges(r, grid)
+
+
+def _slope_points(grid, ranges, lam):
+    """Cells per pan that land beyond the true slope start."""
+    tilts = grid.tilts[:, None]
+    with np.errstate(invalid="ignore"):
+        d = ranges * np.cos(tilts)
+        return np.sum(np.isfinite(ranges) & (tilts < 0) & (d > lam[None, :]), axis=0)
+
+
+@pytest.mark.parametrize("kind", ["ramp", "incline"])
+@pytest.mark.parametrize("theta_deg", [2.86, 5.72, 8.58, 11.44, 20.0])
+@pytest.mark.parametrize("lambda1", [0.5, 1.0, 2.0])
+@pytest.mark.parametrize("h", [0.3, 0.5, 1.0])
+def test_noise_free_two_plane_world_is_recovered_exactly(kind, theta_deg, lambda1, h):
+    facing = 0.3
+    b = _bubble(theta=theta_deg * DEG, lambda1=lambda1, h=h, kind=kind, facing=facing)
+    sm = T.slope_map(b, h)
+    th, lam = T.two_plane_truth(GRID, theta_deg * DEG, lambda1, kind, facing)
+    seen = _slope_points(GRID, b.ranges, lam)
+    sure = (seen >= 6) & (np.abs(th) >= 0.5 * DEG)
+    assert sure.sum() > 0 or kind == "incline"
+    want = T.RAMP if kind == "ramp" else T.INCLINE
+    assert np.all(sm.kind[sure] == want)
+    np.testing.assert_allclose(sm.theta[sure], th[sure], atol=1e-9)
+    np.testing.assert_allclose(sm.lambda1[sure], lam[sure], rtol=1e-9)
+    np.testing.assert_allclose(sm.f2_star[sure], -np.arctan2(h, lam[sure]), atol=1e-9)
+    assert np.all(sm.kind[(seen == 0) | (np.abs(th) < 0.5 * DEG)] == T.FLAT)
+    # Per-tilt slopes (2.11) on a plane all equal the slope.
+    tt = sm.tilt_theta[:, sure]
+    np.testing.assert_allclose(
+        np.where(np.isfinite(tt), tt, th[sure][None, :]),
+        np.broadcast_to(th[sure], tt.shape),
+        atol=1e-7,
+    )
+    np.testing.assert_allclose(sm.tilt_theta_mean()[sure], th[sure], atol=1e-7)
+
+
+@pytest.mark.parametrize("kind", ["ramp", "incline"])
+@pytest.mark.parametrize("h", [0.3, 0.5, 1.0])
+def test_noisy_slopes_meet_the_targets(kind, h):
+    grid = BubbleGrid(8, -75 * DEG, -1 * DEG, 149)
+    e_th, e_lam = [], []
+    for theta in (2.86, 5.72, 8.58, 11.44):
+        for lambda1 in (0.5, 1.0):
+            for seed in range(4):
+                b = _bubble(
+                    grid, theta=theta * DEG, lambda1=lambda1, h=h, kind=kind, noise=0.01, seed=seed
+                )
+                sm = T.slope_map(b, h, range_noise=0.01)
+                assert sm.kind_names[0] == kind
+                e_th.append(abs(abs(sm.theta[0]) / (theta * DEG) - 1))
+                e_lam.append(abs(sm.lambda1[0] / lambda1 - 1))
+    assert np.mean(e_th) <= 0.05
+    assert np.mean(e_lam) <= 0.02
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.005, 0.02])
+def test_flat_ground_is_flat(noise):
+    b = _bubble(theta=0.0, lambda1=1.0, h=0.5, kind="flat", noise=noise, seed=2)
+    sm = T.slope_map(b, 0.5, range_noise=max(noise, 0.001))
+    assert np.all(sm.kind == T.FLAT)
+    assert np.all(sm.theta == 0) and np.all(np.isinf(sm.lambda1))
+
+
+def test_cpp_matches_the_numpy_reference():
+    for kind in ("ramp", "incline"):
+        r = T.two_plane_world_ranges(
+            GRID,
+            9 * DEG,
+            0.8,
+            0.5,
+            kind=kind,
+            facing=1.0,
+            noise=0.01,
+            seed=5,
+            pitch=2 * DEG,
+            roll=-1 * DEG,
+        )
+        r[::7, 3] = np.nan
+        kw = dict(grid=GRID, pitch=2 * DEG, roll=-1 * DEG)
+        a, b = T.slope_map(r, 0.5, **kw), T.slope_map_numpy(r, 0.5, **kw)
+        np.testing.assert_array_equal(a.kind, b.kind)
+        np.testing.assert_allclose(a.theta, b.theta, atol=1e-9)
+        np.testing.assert_allclose(a.lambda1, b.lambda1, rtol=1e-9)
+        np.testing.assert_allclose(a.rms, b.rms, atol=1e-9)
+        np.testing.assert_allclose(a.tilt_theta, b.tilt_theta, atol=1e-9)
+        np.testing.assert_array_equal(a.n_points, b.n_points)
+        ea, eb = T.elevation_map(r, a, grid=GRID), T.elevation_map_numpy(r, a, grid=GRID)
+        for name in ("dc_x", "dc_y", "dc", "dz", "dz_measured"):
+            np.testing.assert_allclose(getattr(ea, name), getattr(eb, name), atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["ramp", "incline"])
+def test_elevation_map_matches_true_heights(kind):
+    theta, lam, h, facing = 11.44 * DEG, 1.0, 0.5, -0.4
+    b = _bubble(theta=theta, lambda1=lam, h=h, kind=kind, facing=facing)
+    sm = T.slope_map(b, h)
+    em = T.elevation_map(b, sm)
+    truth = T.two_plane_world_height(em.dc_x, em.dc_y, theta, lam, kind, facing)
+    finite = np.isfinite(b.ranges)
+    np.testing.assert_allclose(em.dz_measured[finite], truth[finite], atol=1e-9)
+    np.testing.assert_allclose(em.dc, np.hypot(em.dc_x, em.dc_y))
+    _, lam_p = T.two_plane_truth(GRID, theta, lam, kind, facing)
+    seen = _slope_points(GRID, b.ranges, lam_p)
+    ok = finite & ((seen >= 6) | (seen == 0))[None, :]
+    np.testing.assert_allclose(em.dz[ok], truth[ok], atol=1e-8)
+    err = T.elevation_error(em.dz, truth)
+    assert err["abs_mean"] < 1e-3 and err["n"] == int(finite.sum())
+    # The compact form (2 N1 numbers) reproduces the measured heights on a two-plane world.
+    ce = T.compact_error(b, sm)
+    assert ce["n_numbers_compact"] == 2 * GRID.n_pan
+    assert ce["abs_mean"] < 1e-3
+
+
+def test_elevation_error_definitions():
+    t = np.array([[1.0, -2.0, 0.0, np.nan]])
+    e = np.array([[1.1, -1.0, 0.5, 3.0]])
+    r = T.elevation_error(e, t, z_floor=0.01)
+    assert r["n"] == 3
+    assert r["e_dz"] == pytest.approx((0.1 + 0.5) / 2)
+    assert r["abs_mean"] == pytest.approx((0.1 + 1.0 + 0.5) / 3)
+    assert r["e_dz_ratio"] == pytest.approx(1.6 / 3.0)
+
+
+def test_levelling_by_known_attitude():
+    att = dict(pitch=6 * DEG, roll=3 * DEG)
+    b = _bubble(theta=0.0, lambda1=1.0, h=0.5, kind="flat", **att)
+    raw = T.slope_map(b, 0.5)
+    lev = T.slope_map(b, 0.5, **att)
+    assert np.mean(raw.kind != T.FLAT) > 0.5
+    assert np.all(lev.kind == T.FLAT)
+    em_raw, em_lev = T.elevation_map(b, raw), T.elevation_map(b, lev)
+    assert np.nanmax(np.abs(em_lev.dz_measured)) < 1e-9
+    assert np.nanmax(np.abs(em_raw.dz_measured)) > 0.3  # what not levelling costs
+
+
+def test_traversability_marks_steep_slopes_steps_and_unknown():
+    h = 0.5
+    grid = BubbleGrid(36, -80 * DEG, -1 * DEG, 159)
+    steep = _bubble(grid, theta=30 * DEG, lambda1=1.0, h=h, kind="ramp")
+    r = steep.ranges.copy()
+    r[:, 9] = np.nan
+    sm = T.slope_map(r, h, grid=grid)
+    em = T.elevation_map(r, sm, grid=grid)
+    tr = T.traversability(sm, em, max_slope=20 * DEG, max_step=0.2, horizon=3.0)
+    th, lam = T.two_plane_truth(grid, 30 * DEG, 1.0, "ramp")
+    too_steep = (np.abs(th) > 20 * DEG) & (lam <= 3.0)
+    too_steep[9] = False
+    assert np.all(~tr.traversable[too_steep])
+    assert all("slope" in tr.reason_names()[k] for k in np.flatnonzero(too_steep))
+    assert tr.reason_names()[9] == ["unknown"]
+    assert np.all(tr.traversable[np.cos(grid.pans) < 0])  # facing away: flat
+    assert set(tr.inaccessible) == set(np.flatnonzero(too_steep)) | {9}
+    # A 30 cm step 1 m ahead (a ramp of 89 deg ending in a plateau is not needed: a near-vertical
+    # face is a step).
+    wall = _bubble(grid, theta=89 * DEG, lambda1=1.0, h=h, kind="ramp")
+    sm = T.slope_map(wall, h)
+    tr = T.traversability(sm, T.elevation_map(wall, sm), max_slope=80 * DEG, max_step=0.2)
+    assert not tr.traversable[0] and "step" in tr.reason_names()[0]
+    assert tr.max_step[0] > 0.2
+    # A gentle ramp is traversable with the Jaguar's limits.
+    gentle = _bubble(grid, theta=8 * DEG, lambda1=1.0, h=h, kind="ramp")
+    sm = T.slope_map(gentle, h)
+    assert np.all(T.traversability(sm, T.elevation_map(gentle, sm)).traversable)
+
+
+def test_bad_input():
+    b = _bubble(theta=8 * DEG, lambda1=1.0, h=0.5)
+    r = b.ranges.copy()
+    r[:, 4] = np.nan
+    sm = T.slope_map(r, 0.5, grid=GRID)
+    assert sm.kind[4] == T.UNKNOWN and sm.kind_names[4] == "unknown"
+    assert np.isnan(sm.theta[4]) and np.isnan(sm.lambda1[4]) and np.isnan(sm.f2_star[4])
+    assert np.all(np.isnan(T.elevation_map(r, sm, grid=GRID).dz[:, 4]))
+    up = BubbleGrid(16, 0.0, 0.5, 11)
+    sm_up = T.slope_map(Bubble.from_ranges(np.full((11, 16), 2.0), up), 0.5)
+    assert np.all(sm_up.kind == T.UNKNOWN) and np.all(np.isnan(sm_up.theta))
+    for h in (0.0, -0.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="sensor_height"):
+            T.slope_map(b, h)
+    with pytest.raises(TypeError, match="sensor_height"):
+        T.slope_map(b, "high")
+    with pytest.raises(TypeError, match="bubble"):
+        T.slope_map([1, 2, 3], 0.5)
+    with pytest.raises(ValueError, match="shape"):
+        T.slope_map(np.zeros((3, 3)), 0.5, grid=GRID)
+    with pytest.raises(ValueError, match="pans"):
+        T.elevation_map(b, sm_up)
+    with pytest.raises(ValueError, match="pitch"):
+        T.slope_map(b, 0.5, pitch=2.0)
+    with pytest.raises(ValueError, match="compact"):
+        T.reconstruct(np.zeros((3, 72)), GRID, 0.5)
