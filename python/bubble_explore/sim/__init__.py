@@ -45,3 +45,7 @@ __all__ += ["Hokuyo", "Laser3D"]
 from bubble_explore.sim.robot import MotionResult, Robot  # noqa: E402
 
 __all__ += ["MotionResult", "Robot"]
+
+from bubble_explore.sim.world_file import WorldFileError, load_world, load_world_file  # noqa: E402
+
+__all__ += ["WorldFileError", "load_world", "load_world_file"]

@@ -343,14 +343,18 @@ def _slope_rig(name, sign, theta, start, size, length):
     )
 
 
-def ramp(theta: float, start: float, size: float = 40.0, length: float | None = None) -> World:
+def ramp(
+    theta: float = np.radians(5.72), start: float = 1.0, size: float = 40.0, length=None
+) -> World:
     """Chapter 2 rig: flat ground, then a plane sloping UP at ``theta`` (rad) from x = ``start``
     metres (over ``length`` metres, default to the edge; a plateau after). The robot starts at
     the origin facing +x (Table 2.1: theta 2.86-11.44 deg, start 0.5-1 m)."""
     return _slope_rig("ramp", 1.0, float(theta), float(start), float(size), length)
 
 
-def incline(theta: float, start: float, size: float = 40.0, length: float | None = None) -> World:
+def incline(
+    theta: float = np.radians(5.72), start: float = 1.0, size: float = 40.0, length=None
+) -> World:
     """Chapter 2 rig: flat ground, then a plane sloping DOWN at ``theta`` (rad) from x =
     ``start`` metres."""
     return _slope_rig("incline", -1.0, float(theta), float(start), float(size), length)
