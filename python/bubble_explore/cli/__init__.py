@@ -32,3 +32,4 @@ def _main(
 
 # Command modules: importing one registers its commands.
 from bubble_explore.cli import demo  # noqa: E402,F401
+from bubble_explore.cli import emulate  # noqa: E402,F401

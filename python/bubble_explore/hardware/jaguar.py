@@ -503,7 +503,7 @@ class JaguarClient:
         params: JaguarParams | None = None,
         link_timeout: float = 2.0,
         backoff_min: float = 0.1,
-        backoff_max: float = 2.0,
+        backoff_max: float = 1.0,
         log=None,
     ):
         if not host:
@@ -624,9 +624,11 @@ class JaguarClient:
                 self.stop()
                 next_retry = now
             if not self.connected and now >= next_retry:
-                # Reconnect: a fresh socket and an ACK, so the board streams to us again.
-                if now - lost_since > self.backoff_min:
+                # Reconnect: an ACK, so the board streams to us again; a fresh socket now and
+                # then in case ours went bad (the board streams to whoever spoke last).
+                if now - lost_since > 10.0 * self.backoff_max:
                     self._open()
+                    lost_since = now
                 else:
                     self._send(ack_packet())
                 next_retry = now + backoff

@@ -1,0 +1,79 @@
+"""``bubble-explore emulate``: Jaguar board and Hokuyo emulators over simulated robots."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import typer
+
+from bubble_explore.cli import app
+
+
+@app.command()
+def emulate(
+    world: str = typer.Option(
+        "office", "--world", help="World: 'room' or a bubble_explore.sim world."
+    ),
+    robots: int = typer.Option(1, "--robots", min=1, help="Number of robots in the world."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on."),
+    jaguar_port: int = typer.Option(10001, help="UDP port of robot 0's board (0: any free port)."),
+    hokuyo_port: int = typer.Option(10002, help="TCP port of robot 0's laser (0: any free port)."),
+    port_stride: int = typer.Option(10, help="Port offset between consecutive robots."),
+    loss: float = typer.Option(0.0, min=0.0, max=1.0, help="Fraction of packets/scans dropped."),
+    corruption: float = typer.Option(0.0, min=0.0, max=1.0, help="Fraction with one bit flipped."),
+    delay: float = typer.Option(0.0, min=0.0, help="Extra latency of every reply, seconds."),
+    disconnect_at: float = typer.Option(
+        -1.0, help="Seconds after start of a link loss (<0: none)."
+    ),
+    disconnect_for: float = typer.Option(3.0, help="Length of that link loss, seconds."),
+    encoder_noise: float = typer.Option(0.0, min=0.0, help="Relative Gaussian encoder noise."),
+    range_noise: float = typer.Option(0.0, min=0.0, help="Gaussian range noise, metres."),
+    seed: int = typer.Option(0, help="Seed of the world, the noise and the faults."),
+    duration: float = typer.Option(
+        0.0, min=0.0, help="Stop after this many seconds (0: run until Ctrl-C)."
+    ),
+):
+    """Serve a Jaguar V2 board (UDP) and a Hokuyo URG-04LX (TCP, SCIP 2.0) per robot.
+
+    Prints one JSON line per robot with its ports, then the true poses once a second.
+    """
+    from bubble_explore.hardware.emulator import Faults, start_robots
+
+    emus = start_robots(
+        world,
+        robots,
+        host=host,
+        jaguar_port=jaguar_port,
+        hokuyo_port=hokuyo_port,
+        port_stride=port_stride,
+        seed=seed,
+        encoder_noise=encoder_noise,
+        range_noise=range_noise,
+    )
+    for i, e in enumerate(emus):
+        for dev in (e.jaguar, e.hokuyo):
+            dev.faults = Faults(loss=loss, corruption=corruption, delay=delay, seed=seed + i)
+        info = {
+            "robot": i,
+            "host": host,
+            "jaguar_port": e.jaguar.port,
+            "hokuyo_port": e.hokuyo.port,
+        }
+        typer.echo(json.dumps(info), err=False)
+    t0 = time.monotonic()
+    fired = False
+    try:
+        while duration <= 0 or time.monotonic() - t0 < duration:
+            time.sleep(1.0)
+            if disconnect_at >= 0 and not fired and time.monotonic() - t0 >= disconnect_at:
+                for e in emus:
+                    e.disconnect(disconnect_for)
+                fired = True
+            poses = [[round(v, 3) for v in e.robot.truth()] for e in emus]
+            typer.echo(json.dumps({"t": round(time.monotonic() - t0, 1), "truth": poses}))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for e in emus:
+            e.close()
