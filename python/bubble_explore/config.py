@@ -27,6 +27,8 @@ class RobotConfig(_Strict):
     max_slope_deg: float = Field(25.0, gt=0, lt=90, description="steepest climbable slope")
     speed_mps: float = Field(1.0, gt=0, description="translation speed (Jaguar: 1.0 m/s)")
     turn_rate_rps: float = Field(0.4, gt=0, description="turn rate (Jaguar: 0.4 rad/s)")
+    slip: float = Field(0.1, ge=0, lt=1, description="simulated slip (0.1: the thesis' 10 %)")
+    encoder_noise: float = Field(0.02, ge=0, lt=1, description="simulated encoder noise")
 
 
 class SensorConfig(_Strict):
@@ -44,7 +46,9 @@ class SensorConfig(_Strict):
 class MapConfig(_Strict):
     """Topological map: node assigner (3.15), pruning (3.3.4), descriptors."""
 
-    tau_p_m: float = Field(6.0, gt=0, description="loop-closure radius of eq. 3.15")
+    tau_p_m: float = Field(
+        2.0, gt=0, description="loop-closure radius of eq. 3.15 (moves are at least 1.05 tau_p)"
+    )
     prune_angle_deg: float = Field(
         25.0, ge=0, description="a candidate within this angle of a traversed edge is pruned"
     )

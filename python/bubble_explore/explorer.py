@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -402,7 +403,8 @@ class Explorer:
                 break
             cand = p.candidates[k]
             d = min(ex.step_m, cand.free_range - ex.margin_m)
-            if d < ex.min_step_m:
+            # a move shorter than tau_p would land on this very node (3.15)
+            if d < max(ex.min_step_m, 1.05 * self.map.tau_p):
                 cand.status = Status.FAILED
                 continue
             cand.status = Status.TAKEN
@@ -414,12 +416,18 @@ class Explorer:
                 return None
             try:
                 path = self.map.path(i, goal)
-            except Exception:  # unreachable over the usable edges: give that node up
-                if goal in self.stack:
-                    self.stack.remove(goal)
-                if goal == self.map.mother and i != goal:
-                    return None
-                continue
+            except Exception:
+                g = self.map.graph
+                if not (g.has_edge(i, goal) and g.edges[i, goal]["failed"]):
+                    # no known way: try the straight line to it (an untraversed edge)
+                    self.map.add_edge(i, goal, traversed=False)
+                    path = [i, goal]
+                else:  # unreachable: give that node up
+                    if goal in self.stack:
+                        self.stack.remove(goal)
+                    if goal == self.map.mother and i != goal:
+                        return None
+                    continue
             nxt = path[1]
             d = self.map.place(nxt).c - self.pose[:2]
             return Action(
@@ -477,15 +485,17 @@ class Explorer:
             cand = self.map.place(src).candidates[act.candidate]
             if not motion.ok:
                 cand.status = Status.FAILED
-        node = self._assign(obs, act)
+        node = self._assign(obs, act, motion.ok)
         if act.kind == "explore":
             cand = self.map.place(src).candidates[act.candidate]
             if node != src:
                 cand.target = node
+        elif not motion.ok and act.target is not None:
+            # a back-track that could not be driven: do not plan over that edge again
+            if self.map.graph.has_edge(src, act.target):
+                self.map.graph.edges[src, act.target]["failed"] = True
         if node != src:
             self.map.add_edge(src, node, traversed=True)
-        elif act.kind == "backtrack" and not motion.ok and act.target is not None:
-            self.map.mark_edge_failed(src, act.target)
         self.current = node
         if not self.stack or self.stack[-1] != node:
             if act.kind == "explore" or self.map.place(node).unexplored():
@@ -494,14 +504,17 @@ class Explorer:
         self._log(obs, node, act.kind)
         return node
 
-    def _assign(self, obs: Observation, act: Action) -> int:
+    def _assign(self, obs: Observation, act: Action, ok: bool = True) -> int:
         m = self.config.map
         desc = bubble_descriptor(
             obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
         )
         if act.kind == "backtrack" and act.target is not None:
+            # returning on purpose to a known place: it is that place when the move was
+            # driven (within 2 tau_p of where the map has it) or stopped within tau_p of it
             tgt = self.map.place(act.target)
-            if np.hypot(*(self.pose[:2] - tgt.c)) <= 2.0 * self.map.tau_p:
+            reach = (2.0 if ok else 1.0) * self.map.tau_p
+            if np.hypot(*(self.pose[:2] - tgt.c)) <= reach:
                 tgt.visits += 1
                 self.pose[:2] = tgt.c  # re-localize on the known place
                 return act.target
@@ -668,7 +681,30 @@ def coverage_polygons(tmap: TopoMap, truth: bool = False) -> list:
     return polys
 
 
-def map_metrics(runs: list, world=None) -> dict:
+def true_coverage(world, poses, config: ExploreConfig, resolution: float = 0.5):
+    """(covered m2, covered fraction of the traversable area) from the simulator's visibility:
+    the traversable ground cells in line of sight of the sensor, within its range and tilts,
+    from any of ``poses`` (true poses). (nan, nan) for a world that cannot answer."""
+    if not hasattr(world, "visible_ground") or not hasattr(world, "traversable_mask"):
+        return math.nan, math.nan
+    s = config.sensor
+    if s.mode == "hokuyo":
+        rng, tilts = 5.6, None
+    else:
+        rng, tilts = s.max_range_m, (math.radians(s.tilt_min_deg), math.radians(s.tilt_max_deg))
+    trav, _, _ = world.traversable_mask(resolution)
+    seen = np.zeros_like(trav)
+    for p in poses:
+        m, _, _ = world.visible_ground(
+            p, sensor_height=config.robot.sensor_height_m, max_range=rng,
+            resolution=resolution, tilt_range=tilts,
+        )  # fmt: skip
+        seen |= m
+    cov = seen & trav
+    return float(cov.sum() * resolution**2), float(cov.sum() / max(trav.sum(), 1))
+
+
+def map_metrics(runs: list, world=None, config: ExploreConfig | None = None) -> dict:
     """coverage_m2 (thesis style, map frame), true coverage (re-posed at the true poses,
     clipped to the world's free area when it has one), places, path length, mission time."""
     from shapely.ops import unary_union
@@ -680,10 +716,14 @@ def map_metrics(runs: list, world=None) -> dict:
     if world is not None and hasattr(world, "free_polygon"):
         free = world.free_polygon()
     true_m2 = float(tru.intersection(free).area) if free is not None else float(tru.area)
+    frac = (true_m2 / float(free.area)) if free is not None else math.nan
+    if free is None and world is not None and config is not None:
+        poses = [p.true_pose for m in maps for p in m.places() if p.true_pose is not None]
+        true_m2, frac = true_coverage(world, poses, config)
     return {
         "coverage_m2": float(est.area),
         "true_coverage_m2": true_m2,
-        "covered_fraction": (true_m2 / float(free.area)) if free is not None else math.nan,
+        "covered_fraction": frac,
         "places": int(sum(len(m) for m in maps)),
         "visits": int(sum(len(r.explorer.log) for r in runs)),
         "moves": int(sum(r.explorer.moves for r in runs)),
@@ -761,18 +801,221 @@ def explore(
     if np.ndim(starts[0]) == 0:  # a single (x, y, a)
         starts = [starts]
     if backend_factory is None:
-        from bubble_explore import backends
-
-        world = backends.resolve_world(world, config)
-        backend_factory = backends.make_backend
+        world = resolve_world(world, config, seed)
+        backend_factory = make_backend
     start = check_start(world, starts[0])
     backend = backend_factory(world, start, config, seed)
     if directions is None:
         directions = default_directions(config)
     if corrector == "default":
-        corrector = default_pose_corrector() if config.explorer.pose_correction == "align" else None
+        corrector = None
+        if config.explorer.pose_correction == "align":
+            try:
+                corrector = default_pose_corrector()
+            except ImportError:  # bubble_explore.pose not built: odometry only, said so
+                warnings.warn(
+                    "bubble_explore.pose is unavailable: no pose correction", stacklevel=2
+                )
     ex = Explorer(config, start, directions=directions, corrector=corrector)
     res = run(ex, backend, seed=seed, out=Path(out) if out else None, resume=resume,
               progress=progress)  # fmt: skip
-    metrics = map_metrics([res], world)
+    metrics = map_metrics([res], world, config)
     return ExploreResult([res.path], [res.estimated_path], ex.map, [ex.map], metrics, [res])
+
+
+# --- backends: a robot in a world ---------------------------------------------------------------
+
+
+def resolve_world(world, config: ExploreConfig, seed: int = 0):
+    """A simulator world from a name (``bubble_explore.sim.GENERATORS``), a YAML world file, or
+    a world object (returned as is). Errors name the world."""
+    from pathlib import Path
+
+    if not isinstance(world, (str, Path)):
+        return world
+    from bubble_explore import sim
+
+    name = str(world)
+    if name in sim.GENERATORS:
+        fn = sim.GENERATORS[name]
+        try:
+            return fn(seed=seed)
+        except TypeError:
+            return fn()
+    path = Path(name)
+    if path.suffix.lower() in (".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise ValueError(f"world: no such world file {name!r}")
+        loader = getattr(sim, "load_world", None)
+        if loader is None:
+            raise ValueError("world: world files need bubble_explore.sim.load_world")
+        return loader(path)
+    raise ValueError(f"world: unknown world {name!r}; names: {sorted(sim.GENERATORS)} or a file")
+
+
+def make_backend(world, start, config: ExploreConfig, seed: int):
+    """The backend for ``config.sensor.mode``: ``laser3d`` (simulated 3D laser), ``hokuyo``
+    (the URG-04LX plus a 180 degree turn) or ``dataset`` (nearest recorded scan)."""
+    mode = config.sensor.mode
+    if mode == "dataset":
+        return DatasetBackend(world, start, config)
+    return SimBackend(world, start, config, seed, hokuyo=(mode == "hokuyo"))
+
+
+class SimBackend:
+    """``bubble_explore.sim``: a Robot (slip, encoder noise) and a Laser3D or Hokuyo.
+
+    Noise generators are reseeded per (seed, move, phase), so the run does not depend on how
+    many draws earlier moves took, and a resumed run repeats an uninterrupted one."""
+
+    def __init__(self, world, start, config: ExploreConfig, seed: int = 0, hokuyo=False):
+        from bubble_explore import sim
+        from bubble_explore.bubble import BubbleGrid
+
+        self.world = world
+        self.config = config
+        self.hokuyo = bool(hokuyo)
+        self.slip, self.encoder_noise = config.robot.slip, config.robot.encoder_noise
+        s = config.sensor
+        h = config.robot.sensor_height_m
+        if self.hokuyo:
+            self.sensor = sim.Hokuyo(mount_height=h, seed=seed)
+            self.grid = self.sensor.bubble_grid()
+            self.max_range = float(self.sensor.max_range)
+        else:
+            self.grid = BubbleGrid(
+                s.n_pan, math.radians(s.tilt_min_deg), math.radians(s.tilt_max_deg), s.n_tilt
+            )
+            self.sensor = sim.Laser3D(
+                self.grid, max_range=s.max_range_m, noise_std=s.noise_std_m, seed=seed,
+                mast_height=h,
+            )  # fmt: skip
+            self.max_range = float(s.max_range_m)
+        self.h = h
+        self.pans = np.asarray(self.grid.pans, dtype=np.float64)
+        self.tilts = np.asarray(self.grid.tilts, dtype=np.float64)
+        self.robot = self._robot(start)
+
+    def _robot(self, pose):
+        from bubble_explore import sim
+
+        r = self.config.robot
+        return sim.Robot(
+            self.world, pose=tuple(float(v) for v in pose), slip=self.slip,
+            encoder_noise=self.encoder_noise, radius=0.5 * r.width_m,
+            max_slope=math.radians(r.max_slope_deg), speed=min(r.speed_mps, 1.0),
+            turn_rate=min(r.turn_rate_rps, 0.4),
+        )  # fmt: skip
+
+    def reseed(self, seed, move, phase):
+        self.robot.rng = np.random.default_rng([seed, move, phase, 0])
+        self.sensor.rng = np.random.default_rng([seed, move, phase, 1])
+
+    def get_state(self):
+        return {"true_pose": [float(v) for v in self.robot.true_pose]}
+
+    def set_state(self, st):
+        self.robot = self._robot(st["true_pose"])
+
+    def sense(self) -> Observation:
+        from bubble_explore.bubble import Bubble
+
+        pose = self.robot.true_pose
+        if self.hokuyo:
+            r = self.sensor.omnidirectional_ranges(self.world, pose)
+        else:
+            r = self.sensor.scan_ranges(self.world, pose)
+        bub = Bubble.from_ranges(r, self.grid)
+        return Observation(r, self.pans, self.tilts, bubble=bub, true_pose=pose,
+                           max_range=self.max_range, sensor_height=self.h)  # fmt: skip
+
+    def drive(self, dalpha, distance) -> Motion:
+        o0 = self.robot.odometry
+        m1 = self.robot.rotate(dalpha)
+        o1 = self.robot.odometry
+        m2 = self.robot.translate(distance)
+        o2 = self.robot.odometry
+        t = m1.time + m2.time
+        if self.hokuyo:  # the 180 degree turn that makes the 240 degree laser see all round
+            t += math.pi / self.robot.turn_rate
+        odo = (wrap_angle(o1[2] - o0[2]), float(np.hypot(*(o2[:2] - o1[:2]))))
+        return Motion(bool(m2.completed), odo, m2.reason or "", self.robot.true_pose, float(t))
+
+
+class DatasetBackend:
+    """Nearest-scan mode (thesis 3.4.1): the robot is virtual, moves exactly as commanded, and is
+    served the recorded scan nearest to it, rotated into its heading. A move that would end
+    farther than ``reach`` from every recorded location fails and leaves the robot where it
+    was. ``world`` is a ``bubble_explore.datasets`` scan set (locations + bubbles)."""
+
+    def __init__(self, dataset, start, config: ExploreConfig, reach: float | None = None):
+        self.ds = dataset
+        self.config = config
+        self.pose = np.asarray(start, dtype=np.float64).copy()
+        locs = np.asarray(_dataset_locations(dataset), dtype=np.float64)
+        if locs.ndim != 2 or locs.shape[0] == 0:
+            raise ValueError("dataset: has no scan locations")
+        self.locs = locs[:, :2]
+        if reach is None:
+            d = np.hypot(*(self.locs[:, None] - self.locs[None]).transpose(2, 0, 1))
+            np.fill_diagonal(d, np.inf)
+            reach = 1.5 * float(np.median(d.min(axis=1))) if len(locs) > 1 else 10.0
+        self.reach = float(reach)
+        self.h = config.robot.sensor_height_m
+        self.served: list = []
+
+    def reseed(self, seed, move, phase):
+        pass
+
+    def get_state(self):
+        return {"pose": [float(v) for v in self.pose]}
+
+    def set_state(self, st):
+        self.pose = np.array(st["pose"], dtype=np.float64)
+
+    def nearest(self, xy) -> int:
+        return int(np.argmin(np.hypot(*(self.locs - np.asarray(xy)[:2]).T)))
+
+    def sense(self) -> Observation:
+        k = self.nearest(self.pose)
+        self.served.append(k)
+        ranges, pans, tilts, yaw, max_range = _dataset_scan(self.ds, k)
+        # the scan's pan 0 is the recorded sensor's forward axis: turn it into the robot's
+        shift = wrap_angle(self.pose[2] - yaw)
+        n = pans.size
+        s = shift / (2 * math.pi / n)
+        r = np.roll(ranges, -int(round(s)), axis=1)
+        true = np.array([self.pose[0], self.pose[1], self.pose[2]])
+        return Observation(r, pans, tilts, true_pose=true, max_range=max_range,
+                           sensor_height=self.h)  # fmt: skip
+
+    def drive(self, dalpha, distance) -> Motion:
+        a = wrap_angle(self.pose[2] + dalpha)
+        dest = self.pose[:2] + distance * np.array([math.cos(a), math.sin(a)])
+        rb = self.config.robot
+        t = abs(dalpha) / rb.turn_rate_rps
+        if np.hypot(*(self.locs[self.nearest(dest)] - dest)) > self.reach:
+            self.pose[2] = a
+            return Motion(False, (dalpha, 0.0), "outside the data set", self.pose.copy(), t)
+        self.pose = np.array([dest[0], dest[1], a])
+        return Motion(True, (dalpha, distance), "", self.pose.copy(), t + distance / rb.speed_mps)
+
+
+def _dataset_locations(ds):
+    for name in ("locations", "positions"):
+        v = getattr(ds, name, None)
+        if v is not None:
+            return v() if callable(v) else v
+    raise ValueError("dataset: expected a scan set with `locations`")
+
+
+def _dataset_scan(ds, k):
+    """(ranges (n_tilt, n_pan), pans, tilts, sensor yaw, max_range) of scan k."""
+    b = ds.bubble(k) if hasattr(ds, "bubble") else ds[k]
+    ranges = np.asarray(b.ranges, dtype=np.float64)
+    g = b.grid
+    pans = np.asarray(g.pans() if callable(g.pans) else g.pans, dtype=np.float64)
+    tilts = np.asarray(g.tilts() if callable(g.tilts) else g.tilts, dtype=np.float64)
+    yaw = float(b.pose[2]) if getattr(b, "pose", None) is not None else 0.0
+    mr = float(getattr(ds, "max_range", 30.0))
+    return ranges, pans, tilts, yaw, mr
