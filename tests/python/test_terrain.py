@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from bubble_explore import Bubble, BubbleGrid
 from bubble_explore import terrain as T
 

@@ -33,3 +33,5 @@ def _main(
 # Command modules: importing one registers its commands.
 from bubble_explore.cli import demo  # noqa: E402,F401
 from bubble_explore.cli import emulate  # noqa: E402,F401
+from bubble_explore.cli import terrain  # noqa: E402,F401
+from bubble_explore.cli import team  # noqa: E402,F401

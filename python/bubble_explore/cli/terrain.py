@@ -1,0 +1,399 @@
+"""Chapter 2 experiments: ``bubble-explore reproduce table-2.1``, ``table-2.3``, ``figure-2.5``
+and ``figure-2.7`` (local slope maps and terrain maps), each printing the thesis beside ours."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from bubble_explore.cli import reproduce_app
+
+DEG = math.pi / 180
+
+# Table 2.1 (Webots): (theta*, lambda1*, theta, lambda1, E_theta %, E_lambda1 %).
+THESIS_TABLE_2_1 = [
+    (2.86, 0.5, 2.63, 0.48, 8, 4),
+    (2.86, 1.0, 2.52, 0.91, 12, 9),
+    (5.72, 0.5, 4.98, 0.49, 13, 2),
+    (5.72, 1.0, 4.87, 0.93, 15, 7),
+    (8.58, 0.5, 7.44, 0.49, 14, 2),
+    (8.58, 1.0, 7.16, 0.92, 17, 8),
+    (11.44, 0.5, 9.74, 0.495, 15, 1),
+    (11.44, 1.0, 9.16, 0.94, 20, 6),
+]
+# Table 2.3: average E_dz (%) against the tilt step (deg).
+THESIS_TABLE_2_3 = {0.5: 3.0, 1.0: 6.0, 2.0: 9.0, 4.0: 13.0}
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError as exc:
+        raise typer.BadParameter(f"expected comma-separated numbers, got {text!r}") from exc
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(width=200)
+
+
+def _attitude(t: np.ndarray) -> tuple[float, float, float]:
+    """(pitch, roll, sensor height above the base origin) of a world<-sensor transform whose
+    rotation is Rz(yaw) Ry(pitch) Rx(roll)."""
+    r = t[:3, :3]
+    pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
+    roll = math.atan2(r[2, 1], r[2, 2])
+    return pitch, roll
+
+
+# --------------------------------------------------------------------------------------------
+# Table 2.1
+# --------------------------------------------------------------------------------------------
+
+
+def table_2_1(
+    heights=(0.3, 0.5, 1.0),
+    seeds: int = 10,
+    noise: float = 0.01,
+    world: str = "sim",
+    tilt_min_deg: float = -60.0,
+    tilt_step_deg: float = 0.5,
+) -> dict:
+    """Slope estimates of the robot facing a ramp or incline, as Table 2.1. Returns a dict with
+    one row per (kind, h, theta*, lambda1*): the noise-free estimate and the mean over ``seeds``
+    noisy scans (range noise ``noise`` m)."""
+    from bubble_explore import BubbleGrid, sim
+    from bubble_explore import terrain as T
+
+    if world not in ("sim", "analytic"):
+        raise ValueError(f"world must be 'sim' or 'analytic', got {world!r}")
+    n_tilt = int(round((-tilt_step_deg - tilt_min_deg) / tilt_step_deg)) + 1
+    grid = BubbleGrid(360, tilt_min_deg * DEG, -tilt_step_deg * DEG, n_tilt)
+    rows = []
+    for kind in ("ramp", "incline"):
+        for h in heights:
+            for theta_d, lam, *_ in THESIS_TABLE_2_1:
+                theta = theta_d * DEG
+
+                def scan(sd, sigma, theta=theta, lam=lam, h=h, kind=kind):
+                    if world == "analytic":
+                        return T.two_plane_world_ranges(
+                            grid, theta, lam, h, kind=kind, noise=sigma, seed=sd
+                        )
+                    w = sim.ramp(theta, lam) if kind == "ramp" else sim.incline(theta, lam)
+                    laser = sim.Laser3D(
+                        grid, max_range=60.0, noise_std=sigma, seed=sd, mast_height=h
+                    )
+                    return laser.scan_ranges(w, (0.0, 0.0, 0.0))
+
+                est = {}
+                for label, sigma, n in (("clean", 0.0, 1), ("noisy", noise, seeds)):
+                    th, la = [], []
+                    for sd in range(n):
+                        sm = T.slope_map(
+                            scan(sd, sigma), h, grid=grid, range_noise=max(sigma, 0.001)
+                        )
+                        ok = sm.kind_names[0] == kind
+                        th.append(abs(sm.theta[0]) if ok else 0.0)
+                        la.append(sm.lambda1[0] if ok else math.nan)
+                    th, la = np.array(th), np.array(la)
+                    est[label] = dict(
+                        theta_deg=float(np.degrees(th.mean())),
+                        lambda1=float(np.nanmean(la)) if np.isfinite(la).any() else math.nan,
+                        e_theta=float(np.mean(np.abs(th / theta - 1))),
+                        e_lambda1=float(np.nanmean(np.abs(la / lam - 1)))
+                        if np.isfinite(la).any()
+                        else 1.0,
+                        detected=float(np.mean(np.isfinite(la))),
+                    )
+                rows.append(dict(kind=kind, h=h, theta_deg=theta_d, lambda1=lam, **est))
+    return dict(
+        world=world,
+        noise=noise,
+        seeds=seeds,
+        tilt_min_deg=tilt_min_deg,
+        tilt_step_deg=tilt_step_deg,
+        n_pan=grid.n_pan,
+        rows=rows,
+    )
+
+
+def _print_table_2_1(res: dict, console) -> None:
+    from rich.table import Table
+
+    thesis = {(r[0], r[1]): r for r in THESIS_TABLE_2_1}
+    for kind in ("ramp", "incline"):
+        for h in sorted({r["h"] for r in res["rows"]}):
+            rows = [r for r in res["rows"] if r["kind"] == kind and r["h"] == h]
+            t = Table(
+                title=f"Table 2.1 — {kind}, sensor height h = {h} m, tilt step "
+                f"{res['tilt_step_deg']} deg, {res['world']} world; ours with "
+                f"{res['noise'] * 100:g} cm noise (mean of {res['seeds']} scans) and noise-free"
+            )
+            for c in ("theta* deg", "lambda1* m"):
+                t.add_column(c, justify="right")
+            if kind == "ramp":
+                for c in ("thesis theta", "thesis lambda1", "thesis Eth %", "thesis El %"):
+                    t.add_column(c, justify="right")
+            for c in ("ours theta", "ours lambda1", "Eth %", "El %", "clean Eth %", "clean El %"):
+                t.add_column(c, justify="right")
+            for r in rows:
+                cells = [f"{r['theta_deg']:.2f}", f"{r['lambda1']:.2f}"]
+                if kind == "ramp":
+                    th = thesis[(r["theta_deg"], r["lambda1"])]
+                    cells += [f"{th[2]:.2f}", f"{th[3]:.3f}", f"{th[4]}", f"{th[5]}"]
+                n, c = r["noisy"], r["clean"]
+                cells += [
+                    f"{n['theta_deg']:.2f}",
+                    f"{n['lambda1']:.3f}",
+                    f"{100 * n['e_theta']:.2f}",
+                    f"{100 * n['e_lambda1']:.2f}",
+                    f"{100 * c['e_theta']:.3f}",
+                    f"{100 * c['e_lambda1']:.3f}",
+                ]
+                t.add_row(*cells)
+            m = _means(rows)
+            cells = ["mean", ""]
+            if kind == "ramp":
+                cells += ["", "", "15", "5"]
+            cells += [
+                "",
+                "",
+                f"{100 * m['e_theta']:.2f}",
+                f"{100 * m['e_lambda1']:.2f}",
+                f"{100 * m['clean_e_theta']:.3f}",
+                f"{100 * m['clean_e_lambda1']:.3f}",
+            ]
+            t.add_row(*cells, style="bold")
+            console.print(t)
+
+
+def _means(rows) -> dict:
+    return dict(
+        e_theta=float(np.mean([r["noisy"]["e_theta"] for r in rows])),
+        e_lambda1=float(np.mean([r["noisy"]["e_lambda1"] for r in rows])),
+        clean_e_theta=float(np.mean([r["clean"]["e_theta"] for r in rows])),
+        clean_e_lambda1=float(np.mean([r["clean"]["e_lambda1"] for r in rows])),
+    )
+
+
+@reproduce_app.command("table-2.1")
+def table_2_1_cmd(
+    heights: str = typer.Option("0.3,0.5,1.0", help="Sensor heights (m), comma-separated."),
+    seeds: int = typer.Option(10, help="Noisy scans per configuration."),
+    noise: float = typer.Option(0.01, help="Range noise standard deviation (m)."),
+    world: str = typer.Option("sim", help="'sim' (Embree ray casting) or 'analytic'."),
+    out: Path = typer.Option(None, help="Folder for table_2_1.json."),  # noqa: B008
+):
+    """Table 2.1: slope and distance of ramps and inclines, thesis beside ours."""
+    res = table_2_1(_floats(heights), seeds=seeds, noise=noise, world=world)
+    console = _console()
+    _print_table_2_1(res, console)
+    summary = {}
+    for kind in ("ramp", "incline"):
+        for h in sorted({r["h"] for r in res["rows"]}):
+            summary[f"{kind} h={h}"] = _means(
+                [r for r in res["rows"] if r["kind"] == kind and r["h"] == h]
+            )
+    res["summary"] = summary
+    console.print("targets: mean E_theta <= 5 %, E_lambda1 <= 2 % with noise; <= 0.5 % noise-free")
+    for k, m in summary.items():
+        console.print(
+            f"  {k}: E_theta {100 * m['e_theta']:.2f} %, E_lambda1 {100 * m['e_lambda1']:.2f} %;"
+            f" noise-free {100 * m['clean_e_theta']:.3f} %, {100 * m['clean_e_lambda1']:.3f} %"
+        )
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table_2_1.json").write_text(json.dumps(res, indent=1))
+
+
+# --------------------------------------------------------------------------------------------
+# Table 2.3 and the dome set
+# --------------------------------------------------------------------------------------------
+
+
+def dome_locations(world, n: int, seed: int, radius: float = 14.0, clearance: float = 1.0):
+    """``n`` seeded base poses (x, y, alpha) inside ``radius`` m of the dome centre, free of
+    obstacles."""
+    rng = np.random.default_rng(seed)
+    poses = []
+    while len(poses) < n:
+        x, y = rng.uniform(-radius, radius, 2)
+        if math.hypot(x, y) > radius or not world.is_free(x, y, clearance):
+            continue
+        poses.append((float(x), float(y), float(rng.uniform(-math.pi, math.pi))))
+    return poses
+
+
+def _grid(tilt_step_deg: float, pan_step_deg: float = 0.36, tilt_min=-30.0, tilt_max=-3.0):
+    from bubble_explore import BubbleGrid
+
+    n_tilt = int(round((tilt_max - tilt_min) / tilt_step_deg)) + 1
+    return BubbleGrid(int(round(360 / pan_step_deg)), tilt_min * DEG, tilt_max * DEG, n_tilt)
+
+
+def _truth_cells(world, laser, pose):
+    """Noise-free ground hits of ``laser`` at ``pose``: (horizontal distance (n_tilt, n_pan) in
+    the levelled frame, true delta z, ground mask), relative to the base's ground point."""
+    t = laser.world_from_sensor(world, pose)
+    r = laser.true_ranges(world, pose)
+    dirs = laser.grid.directions() @ t[:3, :3].T  # world-frame directions, (n_tilt, n_pan, 3)
+    with np.errstate(invalid="ignore"):
+        p = t[:3, 3] + np.where(np.isfinite(r), r, np.nan)[..., None] * dirs
+        ground = np.isfinite(r) & (np.abs(p[..., 2] - world.height(p[..., 0], p[..., 1])) < 0.05)
+    z0 = t[2, 3] - laser.mast_height * t[2, 2]
+    d = np.hypot(p[..., 0] - t[0, 3], p[..., 1] - t[1, 3])
+    return d, p[..., 2] - z0, ground, t
+
+
+def _profile_dz(d_eval, em, grid_eval_pan):
+    """Linear interpolation of each pan's measured heights in distance, at d_eval (same pans)."""
+    out = np.full(d_eval.shape, np.nan)
+    for k in range(d_eval.shape[1]):
+        d, z = em.dc[:, k], em.dz_measured[:, k]
+        ok = np.isfinite(d) & np.isfinite(z)
+        if ok.sum() < 2:
+            continue
+        o = np.argsort(d[ok])
+        dk, zk = d[ok][o], z[ok][o]
+        # The ground under the robot is the base plane (delta z = 0 at d = 0).
+        dk, zk = np.concatenate([[0.0], dk]), np.concatenate([[0.0], zk])
+        out[:, k] = np.interp(d_eval[:, k], dk, zk)
+    return out
+
+
+def table_2_3(
+    n_locations: int = 50,
+    seed: int = 0,
+    steps=(0.5, 1.0, 2.0, 4.0),
+    noise: float = 0.01,
+    mast_height: float = 0.8,
+    z_floor: float = 0.01,
+    world_name: str = "dome",
+) -> dict:
+    """E_dz of the local terrain map on ``n_locations`` seeded poses of the dome (or the DEM) for
+    each tilt step. Each estimate is evaluated on the same fine set: the true ground points of a
+    noise-free 0.5 deg bubble from the same pose."""
+    from bubble_explore import sim
+    from bubble_explore import terrain as T
+
+    world = sim.dome(seed=seed) if world_name == "dome" else sim.dem("jacksboro")
+    poses = dome_locations(world, n_locations, seed, radius=14.0 if world_name == "dome" else 15.0)
+    fine = sim.Laser3D(_grid(0.5), max_range=40.0, mast_height=mast_height)
+    per = {
+        s: dict(
+            model=[], profile=[], model_abs=[], profile_abs=[], unlevelled=[], unlevelled_abs=[]
+        )
+        for s in steps
+    }
+    truths = [_truth_cells(world, fine, p) for p in poses]
+    for step in steps:
+        laser = sim.Laser3D(
+            _grid(step), max_range=40.0, noise_std=noise, seed=seed + 1, mast_height=mast_height
+        )
+        for p, (d_true, dz_true, ground, t) in zip(poses, truths):
+            pitch, roll = _attitude(t)
+            h = mast_height * t[2, 2]  # sensor height above the base's ground point, levelled
+            r = laser.scan_ranges(world, p)
+            truth = np.where(ground, dz_true, np.nan)
+            for lev in (True, False):
+                att = dict(pitch=pitch, roll=roll) if lev else {}
+                sm = T.slope_map(r, h, grid=laser.grid, range_noise=max(noise, 1e-3), **att)
+                # Model terrain map (2.23-2.26) evaluated at the fine set's distances.
+                lam = np.where(np.isfinite(sm.lambda1), sm.lambda1, np.inf)[None, :]
+                with np.errstate(invalid="ignore"):
+                    run = d_true - lam
+                    dz_m = np.where(run > 0, np.tan(sm.theta)[None, :] * run, 0.0)
+                dz_m = np.where(sm.kind[None, :] == T.UNKNOWN, np.nan, dz_m)
+                e = T.elevation_error(dz_m, truth, z_floor=z_floor)
+                if lev:
+                    per[step]["model"].append(e["e_dz"])
+                    per[step]["model_abs"].append(e["abs_mean"])
+                    em = T.elevation_map(r, sm, grid=laser.grid)
+                    ep = T.elevation_error(_profile_dz(d_true, em, None), truth, z_floor=z_floor)
+                    per[step]["profile"].append(ep["e_dz"])
+                    per[step]["profile_abs"].append(ep["abs_mean"])
+                else:
+                    per[step]["unlevelled"].append(e["e_dz"])
+                    per[step]["unlevelled_abs"].append(e["abs_mean"])
+    rows = []
+    for step in steps:
+        v = per[step]
+        rows.append(
+            dict(
+                tilt_step_deg=step,
+                thesis_e_dz=THESIS_TABLE_2_3.get(step, math.nan) / 100,
+                **{f"{k}_mean": float(np.nanmean(x)) for k, x in v.items()},
+                model_per_location=[float(x) for x in v["model"]],
+                profile_per_location=[float(x) for x in v["profile"]],
+            )
+        )
+    return dict(
+        world=world_name,
+        seed=seed,
+        n_locations=n_locations,
+        noise=noise,
+        mast_height=mast_height,
+        z_floor=z_floor,
+        poses=poses,
+        rows=rows,
+    )
+
+
+@reproduce_app.command("table-2.3")
+def table_2_3_cmd(
+    locations: int = typer.Option(50, help="Number of base points."),
+    seed: int = typer.Option(0, help="World and pose seed."),
+    noise: float = typer.Option(0.01, help="Range noise standard deviation (m)."),
+    world: str = typer.Option("dome", help="'dome' (a100_dome-like) or 'jacksboro' (DEM)."),
+    out: Path = typer.Option(None, help="Folder for table_2_3_<world>.json."),  # noqa: B008
+):
+    """Table 2.3: average E_dz against the tilt step on the dome set, thesis beside ours."""
+    from rich.table import Table
+
+    if world not in ("dome", "jacksboro"):
+        raise typer.BadParameter(f"world must be 'dome' or 'jacksboro', got {world!r}")
+    res = table_2_3(locations, seed, noise=noise, world_name=world)
+    t = Table(
+        title=f"Table 2.3 — average E_dz vs tilt step, {locations} base points on the "
+        f"{world} world (seed {seed}), f1 step 0.36 deg, f2 -30..-3 deg, noise "
+        f"{noise * 100:g} cm, sensor {res['mast_height']} m above the base"
+    )
+    for c in (
+        "tilt step deg",
+        "thesis E_dz %",
+        "two-plane E_dz %",
+        "two-plane |err| m",
+        "profile E_dz %",
+        "profile |err| m",
+        "unlevelled E_dz %",
+        "unlevelled |err| m",
+    ):
+        t.add_column(c, justify="right")
+    for r in res["rows"]:
+        t.add_row(
+            f"{r['tilt_step_deg']:g}",
+            f"{100 * r['thesis_e_dz']:.0f}",
+            f"{100 * r['model_mean']:.2f}",
+            f"{r['model_abs_mean']:.3f}",
+            f"{100 * r['profile_mean']:.2f}",
+            f"{r['profile_abs_mean']:.3f}",
+            f"{100 * r['unlevelled_mean']:.2f}",
+            f"{r['unlevelled_abs_mean']:.3f}",
+        )
+    console = _console()
+    console.print(t)
+    console.print(
+        "two-plane: the compact slope map (2 N1 numbers); profile: the bubble's own "
+        "levelled heights, linear in distance; unlevelled: two-plane without the IMU "
+        "attitude. E_dz: mean |dz* - dz| / |dz*| over true ground points with |dz*| >= "
+        f"{res['z_floor']} m of a fine 0.5 deg bubble."
+    )
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"table_2_3_{world}.json").write_text(json.dumps(res, indent=1))
