@@ -46,7 +46,7 @@ def test_corrupt_xyz_names_file_and_line(one_scan):
     lines[2] = "1.0 2.0"
     xyz.write_text("\n".join(lines) + "\n")
     with pytest.raises(datasets.DatasetError, match=r"s_000\.xyz:3: expected 3 numbers"):
-        datasets.Cpet3dmDataset(folder)[0].points
+        _ = datasets.Cpet3dmDataset(folder)[0].points
     lines[2] = "1.0 nope 3.0"
     xyz.write_text("\n".join(lines) + "\n")
     with pytest.raises(datasets.DatasetError, match=r"s_000\.xyz:3:"):
