@@ -42,7 +42,7 @@ $(STAMPS)/venv: pyproject.toml
 	@[ -x $(VPY) ] || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q -U pip
 	$(VPY) -m pip install -q pybind11 "scikit-build-core>=0.10" numpy networkx shapely matplotlib \
-	  scipy typer rich tqdm pydantic pyyaml pytest hypothesis ruff rosbags \
+	  scipy typer rich tqdm pydantic pyyaml pytest pytest-timeout hypothesis ruff rosbags \
 	  small-gicp kiss-icp trimesh embreex
 	@# Debian's rospy and messages, after the venv's own packages (a .pth appends to sys.path).
 	@site=$$($(VPY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])'); \
