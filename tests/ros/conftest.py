@@ -1,0 +1,165 @@
+"""A real ROS 1 master for the driver tests: Debian's ``roscore`` on a free port of 127.0.0.1,
+with ROS_HOME and logs in a temporary folder, and this test process as a rospy node.
+
+``ROS_PACKAGE_PATH`` points at ``ros1_driver/`` itself (rospack takes a folder holding a
+package.xml as that package, whatever the folder's name), and ``PATH`` starts with the venv's
+``bin`` so nodes and ``bubble-explore`` run under the project's interpreter.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+DRIVER = ROOT / "ros1_driver"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _require(tool: str) -> str:
+    path = shutil.which(tool)
+    if path is None:
+        raise RuntimeError(
+            f"{tool} not found: install Debian's python3-roslaunch and rosbash (make setup)"
+        )
+    return path
+
+
+def ros_env(master_port: int, home: Path) -> dict:
+    env = dict(os.environ)
+    env.update(
+        ROS_MASTER_URI=f"http://127.0.0.1:{master_port}",
+        ROS_IP="127.0.0.1",
+        ROS_HOSTNAME="127.0.0.1",
+        ROS_HOME=str(home),
+        ROS_LOG_DIR=str(home / "log"),
+        ROS_PACKAGE_PATH=str(DRIVER),
+        PATH=f"{Path(sys.executable).parent}:{env.get('PATH', '/usr/bin:/bin')}",
+        BUBBLE_EXPLORE_PYTHON=sys.executable,
+        PYTHONUNBUFFERED="1",
+    )
+    env.pop("ROS_NAMESPACE", None)
+    return env
+
+
+class Processes:
+    """Child processes (nodes, launch files) stopped in reverse order at teardown."""
+
+    def __init__(self, env: dict, log_dir: Path):
+        self.env = env
+        self.log_dir = log_dir
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, name: str, *cmd: str) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "wb")
+        p = subprocess.Popen(
+            cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        self.procs.append((name, p))
+        return p
+
+    def stop(self, p: subprocess.Popen, timeout: float = 5.0) -> None:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+    def log(self, name: str) -> str:
+        return (self.log_dir / f"{name}.log").read_text(errors="replace")
+
+    def stop_all(self) -> None:
+        for _, p in reversed(self.procs):
+            self.stop(p)
+        self.procs.clear()
+
+
+@pytest.fixture(scope="session")
+def roscore(tmp_path_factory):
+    _require("roscore")
+    _require("rosrun")
+    home = tmp_path_factory.mktemp("ros_home")
+    (home / "log").mkdir()
+    port = free_port()
+    env = ros_env(port, home)
+    core = subprocess.Popen(
+        ["roscore", "-p", str(port)],
+        env=env,
+        stdout=open(home / "roscore.log", "wb"),
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    os.environ.update(
+        {
+            k: env[k]
+            for k in (
+                "ROS_MASTER_URI",
+                "ROS_IP",
+                "ROS_HOSTNAME",
+                "ROS_HOME",
+                "ROS_LOG_DIR",
+                "ROS_PACKAGE_PATH",
+            )
+        }
+    )
+    import rosgraph
+
+    master = rosgraph.Master("/pytest")
+    t0 = time.monotonic()
+    while True:
+        try:
+            pubs = master.getSystemState()[0]
+            if any("/rosout" in nodes for _, nodes in pubs):
+                break  # rosout comes up just after the master
+        except OSError:
+            pass  # master not up yet
+        if core.poll() is not None or time.monotonic() - t0 > 30:
+            raise RuntimeError(f"roscore did not start:\n{(home / 'roscore.log').read_text()}")
+        time.sleep(0.1)
+    yield {"env": env, "home": home, "port": port}
+    os.killpg(core.pid, signal.SIGINT)
+    try:
+        core.wait(10)
+    except subprocess.TimeoutExpired:
+        os.killpg(core.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="session")
+def rosnode(roscore):
+    """This process as a rospy node (once per session: rospy allows one init_node)."""
+    import rospy
+
+    rospy.init_node("pytest", anonymous=True, disable_signals=True)
+    yield rospy
+    rospy.signal_shutdown("tests done")
+
+
+@pytest.fixture
+def procs(roscore, tmp_path):
+    p = Processes(roscore["env"], tmp_path)
+    yield p
+    p.stop_all()
+
+
+def wait_for(pred, timeout=5.0, step=0.02):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return True
+        time.sleep(step)
+    return bool(pred())
