@@ -34,3 +34,4 @@ def _main(
 from bubble_explore.cli import demo  # noqa: E402,F401
 from bubble_explore.cli import emulate  # noqa: E402,F401
 from bubble_explore.cli import terrain  # noqa: E402,F401
+from bubble_explore.cli import team  # noqa: E402,F401

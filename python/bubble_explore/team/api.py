@@ -20,6 +20,20 @@ class TeamResult:
     run: TeamRun
 
 
+# Per-world robot parameters: the 50 m webots_outdoor field takes shorter steps than the 20 m
+# moves of the 60 m x 120 m planetary set.
+WORLD_PARAMS = {
+    "webots_outdoor": dict(
+        step=8.0, detect_range=12.0, coverage_radius=5.0, tau_p=4.0, min_open=4.0, clearance=1.0
+    ),
+}
+
+
+def default_params(world) -> RobotParams:
+    name = world.name if isinstance(world, Field2D) else str(world)
+    return RobotParams(**WORLD_PARAMS.get(name, {}))
+
+
 def resolve_world(world, seed: int = 0) -> Field2D:
     if isinstance(world, Field2D):
         return world
@@ -47,6 +61,7 @@ def explore_team(
     import numpy as np
 
     w = resolve_world(world, world_seed)
+    params = params or default_params(w)
     if starts is None or len(starts) == 0:
         raise ValueError("starts must list one start pose per robot")
     faults = copy.deepcopy(faults) if faults is not None else Faults()
@@ -59,7 +74,7 @@ def explore_team(
             faults.deaths[r] = float(t[:-1]) / 100.0 * base.mission_time
     run = simulate(w, starts, strategy, params, faults, seed=seed, max_time=max_time)
     robots = [rec.robot for rec in run.records]
-    tau_p = (params or RobotParams()).tau_p
+    tau_p = params.tau_p
     return TeamResult(
         paths=[np.array(r.path_true) for r in robots],
         paths_est=[np.array(r.path_est) for r in robots],

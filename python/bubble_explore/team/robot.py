@@ -16,7 +16,9 @@ of rays on a ``Field2D``:
   place lies within tau_p of a known node is pruned (3.3.4);
 - motion: turn at ``turn_rate``, drive at ``speed``, a step of ``step`` metres capped by the free
   range ahead less ``clearance``; the true motion differs from the plan by Gaussian noise
-  (``odom_noise`` of the distance, ``heading_noise`` rad) that the robot does not know of.
+  (``odom_noise`` of the distance, ``heading_noise`` rad) that the robot does not know of;
+- ``return_home``: True is the thesis' rule (finish back at the mother node); False stops the robot
+  where it is once no node on its way back offers a direction.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ class RobotParams:
     scan_time: float = 10.0
     odom_noise: float = 0.02
     heading_noise: float = 0.005
+    return_home: bool = True
 
     def __post_init__(self):
         for name in ("step", "detect_range", "coverage_radius", "speed", "turn_rate", "tau_p"):
@@ -96,7 +99,9 @@ class StandInRobot:
         if start.shape[0] not in (2, 3):
             raise ValueError(f"start must be (x, y) or (x, y, alpha), got shape {start.shape}")
         if not world.is_free(start[:2], clearance=0.3):
-            raise ValueError(f"start {tuple(start[:2])} of robot {rid} is not free ground")
+            raise ValueError(
+                f"start ({start[0]:g}, {start[1]:g}) of robot {rid} is not free ground"
+            )
         self.true = start[:2].copy()
         self.est = start[:2].copy()
         self.heading = float(start[2]) if start.shape[0] == 3 else 0.0
@@ -210,6 +215,25 @@ class StandInRobot:
         if self.finished:
             return None
         node = self.nodes[self.at]
+        best = self._best(node, scorer)
+        if best is not None:
+            c = node.candidates[best]
+            c.status = TAKEN
+            return self._plan("explore", node.id, best, c.target, None)
+        # Nothing left here: go back the way it came (depth first).
+        while self.stack and self.stack[-1] == node.id:
+            self.stack.pop()
+        if not self.p.return_home:
+            # Stop where it is once no node on the way back offers anything.
+            if not any(self._best(self.nodes[n], scorer) is not None for n in set(self.stack)):
+                self.stack.clear()
+        if not self.stack:
+            self.finished = True
+            return None
+        back = self.stack[-1]
+        return self._plan("back", node.id, None, self.nodes[back].est, back)
+
+    def _best(self, node, scorer):
         idx = []
         for k, c in enumerate(node.candidates):
             if c.status != UNEXPLORED:
@@ -218,23 +242,14 @@ class StandInRobot:
                 c.status = PRUNED
                 continue
             idx.append(k)
-        if idx:
-            targets = np.array([node.candidates[k].target for k in idx])
-            base = np.array([node.candidates[k].base for k in idx])
-            s = np.asarray(scorer(node.est, targets, base), dtype=float)
-            if np.any(np.isfinite(s)):
-                k = idx[int(np.argmax(np.where(np.isfinite(s), s, -np.inf)))]
-                c = node.candidates[k]
-                c.status = TAKEN
-                return self._plan("explore", node.id, k, c.target, None)
-        # Nothing left here: go back the way it came (depth first).
-        while self.stack and self.stack[-1] == node.id:
-            self.stack.pop()
-        if not self.stack:
-            self.finished = True
+        if not idx:
             return None
-        back = self.stack[-1]
-        return self._plan("back", node.id, None, self.nodes[back].est, back)
+        targets = np.array([node.candidates[k].target for k in idx])
+        base = np.array([node.candidates[k].base for k in idx])
+        s = np.asarray(scorer(node.est, targets, base), dtype=float)
+        if not np.any(np.isfinite(s)):
+            return None
+        return idx[int(np.argmax(np.where(np.isfinite(s), s, -np.inf)))]
 
     def _plan(self, kind, node, cand, target, to_node) -> Move:
         d = target - self.est

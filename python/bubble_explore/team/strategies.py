@@ -151,8 +151,17 @@ class CoverageStrategy(Strategy):
 
     name = "coverage"
 
-    def __init__(self, min_novelty: float = 0.3, repel: float = 1.0, repel_range: float = 20.0):
+    def __init__(
+        self,
+        min_novelty: float = 0.5,
+        repel: float = 1.0,
+        repel_range: float = 20.0,
+        regions: bool = True,
+        lookahead: bool = False,
+    ):
         self.min_novelty = float(min_novelty)
+        self.regions = bool(regions)
+        self.lookahead = bool(lookahead)
         self.repel = float(repel)
         self.repel_range = float(repel_range)
 
@@ -189,7 +198,18 @@ class CoverageStrategy(Strategy):
             sep = 0.5 * (1.0 - dirs @ (v / dist))  # 0 heading straight at it, 1 away from it
             s = s + self.repel * w * np.log(0.1 + 0.9 * sep)
         s = s - 1e3 * claimed  # every unclaimed candidate first
+        if self.regions and knowledge.current:
+            # Regions: a place nearer another robot (where it is, or where it said it goes)
+            # than this one is that robot's to explore; ranked after this robot's own.
+            mine = np.hypot(*(targets - origin).T)
+            for j, pos in knowledge.current.items():
+                claim = knowledge.claims.get(j)
+                anchor = claim[0] if claim is not None else pos
+                s = s - 1e2 * (np.hypot(*(targets - anchor).T) < mine)
         nov = self.novelty(targets, knowledge)
+        if self.lookahead:
+            beyond = origin + 2.0 * (targets - origin)
+            nov = np.maximum(nov, self.novelty(beyond, knowledge))
         s[nov < self.min_novelty] = -math.inf
         return s
 

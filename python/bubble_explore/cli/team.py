@@ -1,0 +1,176 @@
+"""Team commands: ``bubble-explore team``, ``reproduce table-4.1 | figure-4.5 | figure-4.2``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from bubble_explore.cli import app, reproduce_app
+
+
+def _parse_start(s: str):
+    try:
+        v = tuple(float(x) for x in s.split(","))
+    except ValueError:
+        raise typer.BadParameter(f"start {s!r}: expected x,y[,alpha]") from None
+    if len(v) not in (2, 3):
+        raise typer.BadParameter(f"start {s!r}: expected x,y[,alpha]")
+    return v
+
+
+def _parse_deaths(items):
+    out = {}
+    for it in items or []:
+        try:
+            r, t = it.split("@")
+            out[int(r)] = t if t.endswith("%") else float(t)
+        except ValueError:
+            raise typer.BadParameter(f"--die {it!r}: expected ROBOT@SECONDS or ROBOT@30%") from None
+    return out
+
+
+@app.command("team")
+def team_cmd(
+    world: str = typer.Option("planetary", help="open | planetary | webots_outdoor"),
+    start: list[str] = typer.Option(None, help="x,y[,alpha]; repeat once per robot"),  # noqa: B008
+    robots: int = typer.Option(3, help="team size when --start is not given"),
+    strategy: str = typer.Option("coverage", help="independent | thesis | coverage"),
+    seed: int = typer.Option(0),
+    loss: float = typer.Option(0.0, help="message loss probability, 0-0.5"),
+    delay: float = typer.Option(0.0, help="mean extra message delay, s"),
+    die: list[str] = typer.Option(None, help="ROBOT@SECONDS or ROBOT@30%"),  # noqa: B008
+    out: Path = typer.Option(Path("team_out"), help="folder for metrics.json and figures"),  # noqa: B008
+):
+    """Run a multi-robot exploration and write metrics.json, paths.png and coverage.png."""
+    from bubble_explore.team import Faults, coverage_over_time, explore_team
+    from bubble_explore.team.experiments import THESIS_STARTS, WEBOTS_STARTS, spread_starts
+    from bubble_explore.team.plots import save_run_figures
+
+    if start:
+        starts = [_parse_start(s) for s in start]
+    else:
+        pool = WEBOTS_STARTS if world == "webots_outdoor" else THESIS_STARTS
+        if robots < 1:
+            raise typer.BadParameter("--robots must be >= 1")
+        starts = pool[:robots] if robots <= len(pool) else spread_starts(world, robots)
+    try:
+        faults = Faults(loss=loss, delay=delay, deaths=_parse_deaths(die))
+        res = explore_team(world, starts, strategy, seed=seed, faults=faults)
+    except ValueError as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2))
+    save_run_figures(res, out, coverage_over_time(res.run))
+    m = res.metrics
+    typer.echo(
+        f"{m['robots']} robots ({m['strategy']}): mission {m['mission_time_s']:.0f} s, "
+        f"true coverage {m['true_coverage_m2']:.0f} m2 ({100 * m['covered_fraction']:.1f} %), "
+        f"overlap {m['overlap']:.2f}, messages {m['messages_sent']} ({m['messages_lost']} lost)"
+    )
+
+
+def _table_md(rows):
+    lines = [
+        "| strategy | robots | moves/robot mean (std) | m/robot mean (std) | area/robot "
+        "k m2 mean (std) | total k m2 | true coverage m2 | time vs single | coverage vs "
+        "single | overlap | thesis dist/robot | thesis area/robot | thesis total |",
+        "|---" * 13 + "|",
+    ]
+    for r in rows:
+        th = r["thesis"]
+        lines.append(
+            f"| {r['strategy']} | {r['robots']} | {r['moves_per_robot']['mean']:.2f} "
+            f"({r['moves_per_robot']['std']:.2f}) | {r['distance_per_robot_m']['mean']:.0f} "
+            f"({r['distance_per_robot_m']['std']:.0f}) | {r['area_per_robot_km2']['mean']:.2f} "
+            f"({r['area_per_robot_km2']['std']:.2f}) | {r['total_area_km2']:.2f} | "
+            f"{r['true_coverage_m2']:.0f} | {r['time_vs_single']['mean']:.2f} | "
+            f"{r['coverage_vs_single']['mean']:.3f} | {r['overlap']['mean']:.2f} | "
+            f"{th['distance_per_robot']['mean']} ({th['distance_per_robot']['std']}) | "
+            f"{th['area_per_robot_km2']['mean']} ({th['area_per_robot_km2']['std']}) | "
+            f"{th['total_area_km2']} |"
+        )
+    return "\n".join(lines)
+
+
+UNITS_NOTE = (
+    "Units: the thesis' 'Total area (Km2)' 4.26-4.44 matches Table 3.1's 4070-5120 m2 only as "
+    "thousands of m2, so areas here are in thousands of m2; its 'Distance/Robot (m)' 6.75-14.5 "
+    "sums over a team to 27-31, Table 3.1's 30-36 places of 20 m moves, so it reads as moves per "
+    "robot: compare it with our moves/robot (metres per robot beside it). Areas are thesis-style "
+    "(union of each place's ground polygon, robot's estimated frame); 'true coverage' is the "
+    "simulator's. Ratios are against single robots from the same starts, same seeds."
+)
+
+
+@reproduce_app.command("table-4.1")
+def table_4_1_cmd(
+    out: Path = typer.Option(Path("reproduce_out/table-4.1")),  # noqa: B008
+    seeds: int = typer.Option(2, help="seeds per start set"),
+    strategies: str = typer.Option("thesis,coverage"),
+):
+    """Table 4.1: 2-4 robots on the p2at_met-like field from near and far starts."""
+    from bubble_explore.team.experiments import table_4_1
+
+    rows = table_4_1(strategies=strategies.split(","), seeds=tuple(range(seeds)))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table_4_1.json").write_text(json.dumps(rows, indent=2))
+    md = "# Table 4.1 (stand-in planetary field)\n\n" + _table_md(rows) + "\n\n" + UNITS_NOTE + "\n"
+    (out / "table_4_1.md").write_text(md)
+    typer.echo(md)
+
+
+@reproduce_app.command("figure-4.5")
+def figure_4_5_cmd(
+    out: Path = typer.Option(Path("reproduce_out/figure-4.5")),  # noqa: B008
+    seeds: int = typer.Option(2),
+    strategies: str = typer.Option("independent,thesis,coverage"),
+):
+    """Figure 4.5: mission time against team size 1-4."""
+    from bubble_explore.team.experiments import figure_4_5
+    from bubble_explore.team.plots import save_figure_4_5
+
+    curves = figure_4_5(strategies=strategies.split(","), seeds=tuple(range(seeds)))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "figure_4_5.json").write_text(json.dumps(curves, indent=2))
+    save_figure_4_5(curves, out / "figure_4_5.png")
+    for name, rows in curves.items():
+        t1 = rows[0]["mission_time_s"]["mean"]
+        typer.echo(
+            f"{name:12s} "
+            + "  ".join(
+                f"{r['robots']}: {r['mission_time_s']['mean']:6.0f} s "
+                f"({r['mission_time_s']['mean'] / t1:.2f}x, overlap {r['overlap']['mean']:.2f})"
+                for r in rows
+            )
+        )
+
+
+@reproduce_app.command("figure-4.2")
+def figure_4_2_cmd(
+    out: Path = typer.Option(Path("reproduce_out/figure-4.2")),  # noqa: B008
+    strategy: str = typer.Option("coverage"),
+    seed: int = typer.Option(0),
+):
+    """Figure 4.2: the webots_outdoor three-robot run, each robot alone and all together."""
+    from bubble_explore.team.experiments import webots_outdoor
+    from bubble_explore.team.plots import save_figure_4_2, save_run_figures
+
+    alone, team = webots_outdoor(strategy, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    save_figure_4_2(alone, team, out / "figure_4_2.png")
+    save_run_figures(team, out)
+    summary = {"alone": [a.metrics for a in alone], "team": team.metrics}
+    (out / "figure_4_2.json").write_text(json.dumps(summary, indent=2))
+    for k, a in enumerate(alone):
+        typer.echo(
+            f"robot {k + 1} alone: {a.metrics['mission_time_s']:.0f} s, "
+            f"{a.metrics['true_coverage_m2']:.0f} m2"
+        )
+    m = team.metrics
+    typer.echo(
+        f"together ({m['strategy']}): {m['mission_time_s']:.0f} s, "
+        f"{m['true_coverage_m2']:.0f} m2, overlap {m['overlap']:.2f}"
+    )

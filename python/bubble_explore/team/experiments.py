@@ -1,0 +1,197 @@
+"""The chapter 4 experiments: Table 4.1, Figure 4.5, the webots_outdoor three-robot run, faults.
+
+Shared by ``bubble-explore reproduce table-4.1 | figure-4.5`` and ``bench/team_scale.py``.
+
+Reading Table 4.1's units: its "Total area (Km2)" of 4.26-4.44 matches Table 3.1's single-robot
+4070-5120 m2 only as thousands of m2, and its "Distance/Robot (m)" of 6.75-14.5 per robot sums over
+the team to 27-31, the 30-36 places of Table 3.1's 20 m moves: we read it as moves per robot. We
+report moves per robot and metres per robot, and areas in thousands of m2 beside m2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bubble_explore.team.api import explore_team, resolve_world
+from bubble_explore.team.simulation import Faults
+
+# Table 3.1's six starts on the p2at_met-like field.
+THESIS_STARTS = [
+    (-17.4, 10.5),
+    (-19.2, -76.4),
+    (13.4, -93.4),
+    (-38.4, -11.0),
+    (-0.4, -44.5),
+    (-14.9, -76.0),
+]
+
+THESIS_TABLE_4_1 = {  # robots: (distance mean, std, area mean, std, total), as printed
+    2: (14.50, 3.42, 2.13, 0.58, 4.26),
+    3: (10.33, 0.82, 1.48, 0.11, 4.44),
+    4: (6.75, 1.04, 1.09, 0.10, 4.37),
+}
+
+
+def start_sets(n: int) -> dict:
+    """Near (robots 3 m apart around one start) and far (distinct Table 3.1 starts) sets."""
+    s = THESIS_STARTS
+    far = {
+        2: [[s[0], s[1]], [s[2], s[3]], [s[4], s[0]]],
+        3: [[s[0], s[1], s[2]], [s[3], s[4], s[2]], [s[0], s[4], s[5]]],
+        4: [[s[0], s[1], s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[0], s[2], s[4], s[5]]],
+    }.get(n)
+    if far is None:
+        raise ValueError(f"start sets are defined for 2-4 robots, got {n}")
+    near = []
+    for b in (s[0], s[4], s[3]):
+        near.append([(b[0] + 3.0 * (i % 2), b[1] + 3.0 * (i // 2)) for i in range(n)])
+    return {"near": near, "far": far}
+
+
+def spread_starts(world, n: int, clearance: float = 2.0) -> list:
+    """``n`` free start positions on a lattice over the world (for large teams)."""
+    w = resolve_world(world)
+    xmin, ymin, xmax, ymax = w.bounds
+    k = 1
+    while True:
+        nx_ = max(1, int(round(math.sqrt(k * n * (xmax - xmin) / (ymax - ymin)))))
+        ny_ = max(1, int(math.ceil(k * n / nx_)))
+        xs = xmin + (np.arange(nx_) + 0.5) * (xmax - xmin) / nx_
+        ys = ymin + (np.arange(ny_) + 0.5) * (ymax - ymin) / ny_
+        pts = [(float(x), float(y)) for y in ys for x in xs if w.is_free((x, y), clearance)]
+        if len(pts) >= n:
+            idx = np.linspace(0, len(pts) - 1, n).round().astype(int)
+            return [pts[i] for i in idx]
+        k += 1
+
+
+def _summ(values):
+    v = np.asarray(values, dtype=float)
+    return {"mean": round(float(v.mean()), 3), "std": round(float(v.std()), 3)}
+
+
+def single_reference(world, starts, strategy="independent", seed=0, params=None):
+    """Single-robot runs from each start (mission time, true coverage), averaged."""
+    runs = [explore_team(world, [st], "independent", seed=seed, params=params) for st in starts]
+    return {
+        "mission_time_s": float(np.mean([r.metrics["mission_time_s"] for r in runs])),
+        "true_coverage_m2": float(np.mean([r.metrics["true_coverage_m2"] for r in runs])),
+        "area_m2": float(np.mean([r.metrics["area_m2"] for r in runs])),
+        "moves": float(np.mean([r.metrics["per_robot"][0]["moves"] for r in runs])),
+    }
+
+
+def table_4_1(strategies=("thesis", "coverage"), seeds=(0, 1), world="planetary", params=None):
+    """Rows per (strategy, team size): distance/area per robot (mean, std), total area, time."""
+    w = resolve_world(world)
+    rows = []
+    for strat in strategies:
+        for n in (2, 3, 4):
+            moves, dist, area, total, time, cov, ratio_t, ratio_c, overlap = ([] for _ in range(9))
+            for sets in start_sets(n).values():
+                for st in sets:
+                    for seed in seeds:
+                        ref = single_reference(w, st, seed=seed, params=params)
+                        res = explore_team(w, st, strat, seed=seed, params=params)
+                        m = res.metrics
+                        moves += [r["moves"] for r in m["per_robot"]]
+                        dist += [r["distance_m"] for r in m["per_robot"]]
+                        area += [r["area_m2"] for r in m["per_robot"]]
+                        total.append(m["area_m2"])
+                        time.append(m["mission_time_s"])
+                        cov.append(m["true_coverage_m2"])
+                        overlap.append(m["overlap"])
+                        ratio_t.append(m["mission_time_s"] / ref["mission_time_s"])
+                        ratio_c.append(m["true_coverage_m2"] / ref["true_coverage_m2"])
+            th = THESIS_TABLE_4_1[n]
+            rows.append(
+                {
+                    "strategy": strat if isinstance(strat, str) else strat.name,
+                    "robots": n,
+                    "moves_per_robot": _summ(moves),
+                    "distance_per_robot_m": _summ(dist),
+                    "area_per_robot_km2": {k: round(v / 1000.0, 3) for k, v in _summ(area).items()},
+                    "total_area_km2": round(float(np.mean(total)) / 1000.0, 3),
+                    "true_coverage_m2": round(float(np.mean(cov)), 1),
+                    "mission_time_s": round(float(np.mean(time)), 1),
+                    "time_vs_single": _summ(ratio_t),
+                    "coverage_vs_single": _summ(ratio_c),
+                    "overlap": _summ(overlap),
+                    "runs": len(time),
+                    "thesis": {
+                        "distance_per_robot": {"mean": th[0], "std": th[1]},
+                        "area_per_robot_km2": {"mean": th[2], "std": th[3]},
+                        "total_area_km2": th[4],
+                    },
+                }
+            )
+    return rows
+
+
+def figure_4_5(strategies=("independent", "thesis", "coverage"), seeds=(0, 1), world="planetary"):
+    """Mission time against team size 1-4 (mean over the far and near start sets and seeds)."""
+    w = resolve_world(world)
+    out = {}
+    for strat in strategies:
+        name = strat if isinstance(strat, str) else strat.name
+        out[name] = []
+        for n in (1, 2, 3, 4):
+            sets = [[s] for s in THESIS_STARTS] if n == 1 else sum(start_sets(n).values(), [])
+            t, c, o = [], [], []
+            for st in sets:
+                for seed in seeds:
+                    m = explore_team(w, st, strat, seed=seed).metrics
+                    t.append(m["mission_time_s"])
+                    c.append(m["true_coverage_m2"])
+                    o.append(m["overlap"])
+            out[name].append(
+                {
+                    "robots": n,
+                    "mission_time_s": _summ(t),
+                    "true_coverage_m2": _summ(c),
+                    "overlap": _summ(o),
+                }
+            )
+    return out
+
+
+WEBOTS_STARTS = [(-18.0, -18.0, 0.0), (18.0, -15.0, math.pi / 2), (0.0, 18.0, -math.pi / 2)]
+
+
+def webots_outdoor(strategy="coverage", seed=0):
+    """The thesis' Figure 4.2: each robot alone, then the three together."""
+    alone = [explore_team("webots_outdoor", [s], "independent", seed=seed) for s in WEBOTS_STARTS]
+    team = explore_team("webots_outdoor", WEBOTS_STARTS, strategy, seed=seed)
+    return alone, team
+
+
+def fault_study(starts=None, strategy="coverage", seeds=(0, 1, 2), world="planetary"):
+    """Coverage and time under 0-50 % message loss, delay, and a robot dying at 30 %."""
+    starts = starts or [THESIS_STARTS[0], THESIS_STARTS[1], THESIS_STARTS[2]]
+    cases = {
+        "fault-free": Faults(),
+        "loss 10%": Faults(loss=0.1),
+        "loss 30%": Faults(loss=0.3),
+        "loss 50%": Faults(loss=0.5),
+        "delay 30 s": Faults(delay=30.0),
+        "loss 30% + delay 30 s": Faults(loss=0.3, delay=30.0),
+        "robot 1 dies at 30%": Faults(deaths={1: "30%"}),
+    }
+    out = {}
+    for name, f in cases.items():
+        cov, t, o = [], [], []
+        for seed in seeds:
+            m = explore_team(world, starts, strategy, seed=seed, faults=f).metrics
+            cov.append(m["true_coverage_m2"])
+            t.append(m["mission_time_s"])
+            o.append(m["overlap"])
+        out[name] = {"true_coverage_m2": cov, "mission_time_s": t, "overlap": o}
+    ref = np.array(out["fault-free"]["true_coverage_m2"])
+    for v in out.values():
+        v["coverage_vs_fault_free"] = [
+            round(float(x), 4) for x in np.array(v["true_coverage_m2"]) / ref
+        ]
+        v["min_coverage_vs_fault_free"] = round(min(v["coverage_vs_fault_free"]), 4)
+    return out
