@@ -3,6 +3,15 @@
 #include "bubble/bubble.hpp"
 
 #include <algorithm>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define BUBBLE_HAVE_AVX2_KERNEL 1
+#else
+#define BUBBLE_HAVE_AVX2_KERNEL 0
+#endif
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -50,49 +59,203 @@ inline double fast_pan(double y, double x) {
     return y < 0.0 ? kTwoPi - a : a;
 }
 
-// Grid index arithmetic shared by from_points and the open rays: cell nearest to a direction by
-// rounding (pan periodic), or -1 when the direction lies outside the tilt band. The fast
-// arctangents are exact up to 1e-5 rad; a direction within that slack of a cell boundary is
-// rounded again with std::atan2 so the result equals exact rounding.
+#if BUBBLE_HAVE_AVX2_KERNEL
+// atan_unit on four lanes.
+__attribute__((target("avx2,fma"))) inline __m256d atan_unit4(__m256d t) {
+    const __m256d t2 = _mm256_mul_pd(t, t);
+    __m256d p = _mm256_set1_pd(-0.01172120);
+    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(0.05265332));
+    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(-0.11643287));
+    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(0.19354346));
+    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(-0.33262347));
+    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(0.99997726));
+    return _mm256_mul_pd(p, t);
+}
+#endif
+
+// Branch-free `p > q ? a : b`. Data-dependent branches on random directions mispredict and
+// serialise the pipeline; SSE2 masks keep the per-point arithmetic overlapped.
+inline double select_gt(double p, double q, double a, double b) {
+#if defined(__SSE2__)
+    const __m128d mask = _mm_cmpgt_sd(_mm_set_sd(p), _mm_set_sd(q));
+    return _mm_cvtsd_f64(
+        _mm_or_pd(_mm_and_pd(mask, _mm_set_sd(a)), _mm_andnot_pd(mask, _mm_set_sd(b))));
+#else
+    return p > q ? a : b;
+#endif
+}
+
+// min(current, r2) where a NaN `current` (no return yet) yields r2; branch-free.
+inline double min_or_first(double current, double r2) {
+#if defined(__SSE2__)
+    return _mm_cvtsd_f64(_mm_min_sd(_mm_set_sd(current), _mm_set_sd(r2)));  // NaN -> 2nd operand
+#else
+    return !(r2 >= current) ? r2 : current;
+#endif
+}
+
+// v[i] = sqrt(v[i]) (NaN stays NaN, +inf stays +inf).
+inline void sqrt_in_place(double* v, int n) {
+    int i = 0;
+#if defined(__SSE2__)
+    for (; i + 2 <= n; i += 2) _mm_storeu_pd(v + i, _mm_sqrt_pd(_mm_loadu_pd(v + i)));
+#endif
+    for (; i < n; ++i) v[i] = std::sqrt(v[i]);
+}
+
+// Grid index arithmetic shared by from_points and the open rays: the cell nearest to a direction
+// by rounding (pan periodic), or -1 when the direction lies outside the tilt band. Direct index
+// computation, no search: fast arctangents (error < 1e-5 rad) give the pan/tilt in cell units;
+// a direction within that slack of a cell boundary is flagged and rounded again with std::atan2,
+// so the result equals exact rounding of the true angles.
 class CellIndexer {
   public:
+    static constexpr int kOutside = -1;
+    static constexpr int kAmbiguous = -2;
+
     explicit CellIndexer(const BubbleGrid& g)
         : n_pan_(g.n_pan()),
           n_tilt_(g.n_tilt()),
           inv_pan_(g.n_pan() / kTwoPi),
           tilt_min_(g.tilt_min()),
-          inv_tilt_(g.n_tilt() > 1 ? 1.0 / g.tilt_step() : 0.0),
-          single_band_(0.5 * g.pan_step()),
+          inv_tilt_(g.n_tilt() > 1 ? 1.0 / g.tilt_step() : 1.0 / g.pan_step()),
           pan_slack_(2e-5 * inv_pan_),
           tilt_slack_(2e-5 * inv_tilt_) {}
 
-    // (x, y, z) must be finite and not the origin.
-    inline int operator()(double x, double y, double z) const {
+    // Branch-free fast path (vectorizable): a cell, kOutside, or kAmbiguous (near a boundary).
+    // With one tilt the band [tilt - pan_step/2, tilt + pan_step/2] is "cell" 0.
+    inline int fast(double x, double y, double z) const {
+        // Selects are written as arithmetic so the loop has no data-dependent branches.
+        constexpr double kTiny = std::numeric_limits<double>::min();
         const double h = std::sqrt(x * x + y * y);
-        int j = 0;
-        if (n_tilt_ > 1) {
-            double u = (fast_atan2_right(z, h) - tilt_min_) * inv_tilt_;
-            if (std::abs(u - std::floor(u) - 0.5) < tilt_slack_)
-                u = (std::atan2(z, h) - tilt_min_) * inv_tilt_;
-            j = static_cast<int>(std::floor(u + 0.5));
-            if (j < 0 || j >= n_tilt_) return -1;
-        } else if (std::abs(std::atan2(z, h) - tilt_min_) > single_band_) {
-            return -1;
-        }
-        double v = fast_pan(y, x) * inv_pan_;
-        if (std::abs(v - std::floor(v) - 0.5) < pan_slack_) {
-            double p = std::atan2(y, x);
-            if (p < 0.0) p += kTwoPi;
-            v = p * inv_pan_;
-        }
-        int k = static_cast<int>(std::floor(v + 0.5));
+        const double az = std::abs(z);
+        double b = atan_unit(std::min(az, h) / std::max(std::max(az, h), kTiny));
+        b = std::copysign(select_gt(az, h, 0.5 * M_PI - b, b), z);
+        const double u = (b - tilt_min_) * inv_tilt_ + 0.5;  // cell + 0.5
+        const int ju = static_cast<int>(u);                  // truncation
+        const double fu = u - ju;
+
+        const double ax = std::abs(x), ay = std::abs(y);
+        double a = atan_unit(std::min(ax, ay) / std::max(std::max(ax, ay), kTiny));
+        a = select_gt(ay, ax, 0.5 * M_PI - a, a);
+        a = select_gt(0.0, x, M_PI - a, a);
+        a = select_gt(0.0, y, kTwoPi - a, a);
+        const double v = a * inv_pan_ + 0.5;
+        const int kv = static_cast<int>(v);
+        const double fv = v - kv;
+
+        const int rows = n_tilt_ > 1 ? n_tilt_ : 1;
+        const int inside = static_cast<int>(u >= 0.0) & static_cast<int>(ju < rows);
+        const int ambiguous =
+            static_cast<int>(fu < tilt_slack_) | static_cast<int>(fu > 1.0 - tilt_slack_) |
+            static_cast<int>(fv < pan_slack_) | static_cast<int>(fv > 1.0 - pan_slack_);
+        const int k = kv - n_pan_ * static_cast<int>(kv >= n_pan_);
+        const int cell = ju * n_pan_ + k;
+        // inside & !ambiguous -> cell; ambiguous -> kAmbiguous; else kOutside.
+        return ambiguous ? kAmbiguous : (inside ? cell : kOutside);
+    }
+
+    // Cells of m points given as coordinate arrays and squared ranges; returns of r2 == 0 or
+    // r2 > max_r2 are kOutside. AVX2 when the CPU has it, the scalar fast path otherwise.
+    void fast_block(const double* x, const double* y, const double* z, const double* r2, int m,
+                    double max_r2, int* cells) const {
+        int q = 0;
+#if BUBBLE_HAVE_AVX2_KERNEL
+        if (cpu_has_avx2()) q = fast_block_avx2(x, y, z, r2, m, max_r2, cells);
+#endif
+        for (; q < m; ++q)
+            cells[q] = (r2[q] > max_r2 || r2[q] == 0.0) ? kOutside : fast(x[q], y[q], z[q]);
+    }
+
+    // Exact rounding with std::atan2.
+    int exact(double x, double y, double z) const {
+        const double u = (std::atan2(z, std::sqrt(x * x + y * y)) - tilt_min_) * inv_tilt_ + 0.5;
+        if (!(u >= 0.0)) return kOutside;
+        const int j = static_cast<int>(std::floor(u));
+        if (j >= (n_tilt_ > 1 ? n_tilt_ : 1)) return kOutside;
+        double p = std::atan2(y, x);
+        if (p < 0.0) p += kTwoPi;
+        int k = static_cast<int>(std::floor(p * inv_pan_ + 0.5));
         if (k >= n_pan_) k -= n_pan_;
         return j * n_pan_ + k;
     }
 
+    inline int operator()(double x, double y, double z) const {
+        const int c = fast(x, y, z);
+        return c == kAmbiguous ? exact(x, y, z) : c;
+    }
+
+#if BUBBLE_HAVE_AVX2_KERNEL
+    static bool cpu_has_avx2() {
+        static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+        return has;
+    }
+
+    // fast() on four points at a time; returns how many points it handled (a multiple of 4).
+    __attribute__((target("avx2,fma"))) int fast_block_avx2(const double* x, const double* y,
+                                                            const double* z, const double* r2,
+                                                            int m, double max_r2,
+                                                            int* cells) const {
+        const __m256d sign = _mm256_set1_pd(-0.0), tiny = _mm256_set1_pd(1e-300);
+        const __m256d half_pi = _mm256_set1_pd(0.5 * M_PI), pi = _mm256_set1_pd(M_PI);
+        const __m256d two_pi = _mm256_set1_pd(kTwoPi), zero = _mm256_setzero_pd();
+        const __m256d half = _mm256_set1_pd(0.5), one = _mm256_set1_pd(1.0);
+        const __m256d tmin = _mm256_set1_pd(tilt_min_), itilt = _mm256_set1_pd(inv_tilt_);
+        const __m256d ipan = _mm256_set1_pd(inv_pan_), npan = _mm256_set1_pd(n_pan_);
+        const __m256d rows = _mm256_set1_pd(n_tilt_ > 1 ? n_tilt_ : 1);
+        const __m256d ts = _mm256_set1_pd(tilt_slack_), ps = _mm256_set1_pd(pan_slack_);
+        const __m256d mr2 = _mm256_set1_pd(max_r2);
+        const __m256d outside = _mm256_set1_pd(kOutside), ambig = _mm256_set1_pd(kAmbiguous);
+        int q = 0;
+        for (; q + 4 <= m; q += 4) {
+            const __m256d X = _mm256_loadu_pd(x + q), Y = _mm256_loadu_pd(y + q);
+            const __m256d Z = _mm256_loadu_pd(z + q), R2 = _mm256_loadu_pd(r2 + q);
+            const __m256d h =
+                _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(X, X), _mm256_mul_pd(Y, Y)));
+            const __m256d az = _mm256_andnot_pd(sign, Z);
+            __m256d b = atan_unit4(
+                _mm256_div_pd(_mm256_min_pd(az, h), _mm256_max_pd(_mm256_max_pd(az, h), tiny)));
+            b = _mm256_blendv_pd(b, _mm256_sub_pd(half_pi, b), _mm256_cmp_pd(az, h, _CMP_GT_OQ));
+            b = _mm256_or_pd(b, _mm256_and_pd(sign, Z));  // copysign(b, z), b >= 0
+            const __m256d u = _mm256_add_pd(_mm256_mul_pd(_mm256_sub_pd(b, tmin), itilt), half);
+            const __m256d ju = _mm256_floor_pd(u);
+            const __m256d fu = _mm256_sub_pd(u, ju);
+
+            const __m256d ax = _mm256_andnot_pd(sign, X), ay = _mm256_andnot_pd(sign, Y);
+            __m256d a = atan_unit4(
+                _mm256_div_pd(_mm256_min_pd(ax, ay), _mm256_max_pd(_mm256_max_pd(ax, ay), tiny)));
+            a = _mm256_blendv_pd(a, _mm256_sub_pd(half_pi, a), _mm256_cmp_pd(ay, ax, _CMP_GT_OQ));
+            a = _mm256_blendv_pd(a, _mm256_sub_pd(pi, a), _mm256_cmp_pd(X, zero, _CMP_LT_OQ));
+            a = _mm256_blendv_pd(a, _mm256_sub_pd(two_pi, a), _mm256_cmp_pd(Y, zero, _CMP_LT_OQ));
+            const __m256d v = _mm256_add_pd(_mm256_mul_pd(a, ipan), half);
+            __m256d kv = _mm256_floor_pd(v);
+            const __m256d fv = _mm256_sub_pd(v, kv);
+            kv = _mm256_blendv_pd(kv, _mm256_sub_pd(kv, npan), _mm256_cmp_pd(kv, npan, _CMP_GE_OQ));
+
+            const __m256d inside =
+                _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(ju, zero, _CMP_GE_OQ),
+                                            _mm256_cmp_pd(ju, rows, _CMP_LT_OQ)),
+                              _mm256_and_pd(_mm256_cmp_pd(R2, mr2, _CMP_LE_OQ),
+                                            _mm256_cmp_pd(R2, zero, _CMP_GT_OQ)));
+            const __m256d amb =
+                _mm256_or_pd(_mm256_or_pd(_mm256_cmp_pd(fu, ts, _CMP_LT_OQ),
+                                          _mm256_cmp_pd(fu, _mm256_sub_pd(one, ts), _CMP_GT_OQ)),
+                             _mm256_or_pd(_mm256_cmp_pd(fv, ps, _CMP_LT_OQ),
+                                          _mm256_cmp_pd(fv, _mm256_sub_pd(one, ps), _CMP_GT_OQ)));
+            // Ambiguous only matters for points that may count (r2 in range).
+            const __m256d in_range = _mm256_and_pd(_mm256_cmp_pd(R2, mr2, _CMP_LE_OQ),
+                                                   _mm256_cmp_pd(R2, zero, _CMP_GT_OQ));
+            __m256d cell = _mm256_blendv_pd(outside, _mm256_fmadd_pd(ju, npan, kv), inside);
+            cell = _mm256_blendv_pd(cell, ambig, _mm256_and_pd(amb, in_range));
+            _mm_storeu_si128(reinterpret_cast<__m128i*>(cells + q), _mm256_cvttpd_epi32(cell));
+        }
+        return q;
+    }
+#endif
+
   private:
     int n_pan_, n_tilt_;
-    double inv_pan_, tilt_min_, inv_tilt_, single_band_, pan_slack_, tilt_slack_;
+    double inv_pan_, tilt_min_, inv_tilt_, pan_slack_, tilt_slack_;
 };
 
 inline double wrap_angle(double a) {
@@ -168,31 +331,58 @@ Bubble Bubble::from_points(const Eigen::Ref<const Points>& points, const BubbleG
     const int n_cells = grid.n_tilt() * grid.n_pan();
     Bubble bubble(grid);
     double* best = bubble.ranges_.data();
-    std::fill(best, best + n_cells, kInf);
+    // Cells start NaN (no return); !(r2 >= best) also holds for the NaN sentinel.
     std::vector<int> winner(features.empty() ? 0 : n_cells, -1);
     const double max_r2 = max_range * max_range;
 
-    for (Eigen::Index i = 0; i < n; ++i) {
-        const double x = points(i, 0), y = points(i, 1), z = points(i, 2);
-        const double r2 = x * x + y * y + z * z;
-        if (!std::isfinite(r2)) {
-            std::ostringstream err;
-            err << "points must be finite; row " << i << " is (" << x << ", " << y << ", " << z
-                << ")";
-            throw std::invalid_argument(err.str());
+    // Chunks of points: a branch-free pass computes squared ranges and cells, a second pass
+    // keeps the nearest return per cell (compared on squared range; sqrt once per cell below).
+    constexpr Eigen::Index kChunk = 512;
+    int cells[kChunk];
+    double xs[kChunk], ys[kChunk], zs[kChunk], r2s[kChunk];
+    const double* xyz = points.data();
+    const Eigen::Index stride = points.outerStride();
+    for (Eigen::Index i0 = 0; i0 < n; i0 += kChunk) {
+        const int m = static_cast<int>(std::min(kChunk, n - i0));
+        bool finite = true;
+        for (int q = 0; q < m; ++q) {
+            const double* p = xyz + (i0 + q) * stride;
+            xs[q] = p[0];
+            ys[q] = p[1];
+            zs[q] = p[2];
+            r2s[q] = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+            finite &= r2s[q] <= std::numeric_limits<double>::max();
         }
-        if (r2 > max_r2 || r2 == 0.0) continue;
-        const int c = cell_of(x, y, z);
-        if (c < 0) continue;
-        const double r = std::sqrt(r2);
-        if (r < best[c]) {
-            best[c] = r;
-            if (!winner.empty()) winner[c] = static_cast<int>(i);
+        if (!finite) {
+            for (int q = 0; q < m; ++q) {
+                if (r2s[q] <= std::numeric_limits<double>::max()) continue;
+                const Eigen::Index i = i0 + q;
+                std::ostringstream err;
+                err << "points must be finite; row " << i << " is (" << points(i, 0) << ", "
+                    << points(i, 1) << ", " << points(i, 2) << ")";
+                throw std::invalid_argument(err.str());
+            }
+        }
+        cell_of.fast_block(xs, ys, zs, r2s, m, max_r2, cells);
+        for (int q = 0; q < m; ++q) {
+            int c = cells[q];
+            if (c == CellIndexer::kOutside) continue;
+            if (c == CellIndexer::kAmbiguous) {
+                const double* p = xyz + (i0 + q) * stride;
+                c = cell_of.exact(p[0], p[1], p[2]);
+                if (c < 0) continue;
+            }
+            if (winner.empty()) {
+                best[c] = min_or_first(best[c], r2s[q]);
+            } else if (!(r2s[q] >= best[c])) {
+                best[c] = r2s[q];
+                winner[c] = static_cast<int>(i0 + q);
+            }
         }
     }
+    sqrt_in_place(best, n_cells);
 
-    // Cells still at the +inf sentinel saw no return: unknown unless an open ray marks them.
-    std::vector<char> open(n_cells, 0);
+    // Cells without a return stay NaN (unknown) unless an open ray marks them +inf.
     if (open_rays != nullptr) {
         for (Eigen::Index i = 0; i < open_rays->rows(); ++i) {
             const double x = (*open_rays)(i, 0), y = (*open_rays)(i, 1), z = (*open_rays)(i, 2);
@@ -204,11 +394,9 @@ Bubble Bubble::from_points(const Eigen::Ref<const Points>& points, const BubbleG
                 throw std::invalid_argument(err.str());
             }
             const int c = cell_of(x, y, z);
-            if (c >= 0) open[c] = 1;
+            if (c >= 0 && std::isnan(best[c])) best[c] = kInf;
         }
     }
-    for (int c = 0; c < n_cells; ++c)
-        if (best[c] == kInf && !open[c]) best[c] = kNaN;
 
     for (const auto& [name, values] : features) {
         Surface ch = Surface::Constant(grid.n_tilt(), grid.n_pan(), kNaN);

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Mapping
 
 import numpy as np
@@ -349,6 +350,125 @@ class Bubble:
         if not math.isfinite(dalpha):
             raise ValueError(f"dalpha must be finite, got {dalpha}")
         return Bubble(self._b.rotated(dalpha), self._grid)
+
+    # ---------------------------------------------------------------------------- Appendix A
+    def fourier(self, h1: int, h2: int) -> np.ndarray:
+        """Double Fourier coefficients of the surface (Appendix A), shape ``(h1+1, h2+1, 4)``.
+
+        ``z[m, n] = [eta, beta, mu, nu]`` such that ``rho(f) = sum_mn z[m, n] . e_mn(f)`` with
+        ``e_mn(f) = [cos m f1 cos n f2, sin m f1 cos n f2, cos m f1 sin n f2, sin m f1 sin n f2]``
+        (the thesis' normalisation varsigma_mn is folded into z). Components whose basis
+        function vanishes identically (beta, nu for m = 0; mu, nu for n = 0) are 0.
+
+        Least squares over the finite cells only: NaN (unknown) and +inf (open space) cells are
+        left out of the fit. Exact for a surface band-limited to ``(h1, h2)`` when the finite
+        cells determine it (a full grid with ``n_pan > 2 h1`` and ``n_tilt > 2 h2``); otherwise
+        the minimum-norm least-squares solution. Raises ValueError for negative harmonics or a
+        bubble without finite cells.
+        """
+        h1 = _as_int(h1, "h1")
+        h2 = _as_int(h2, "h2")
+        if h1 < 0 or h2 < 0:
+            raise ValueError(f"h1 and h2 must be >= 0, got {h1}, {h2}")
+        z = np.asarray(self._b.fourier(h1, h2))
+        return z.reshape(h1 + 1, h2 + 1, 4)
+
+    @classmethod
+    def from_fourier(cls, coeffs, grid: BubbleGrid) -> Bubble:
+        """The surface ``rho(f) = sum_mn z[m, n] . e_mn(f)`` on ``grid`` (see :meth:`fourier`).
+
+        ``coeffs`` has shape ``(h1+1, h2+1, 4)``. The result is not clipped: a truncated series
+        may dip below zero where the surface has sharp edges.
+        """
+        grid = _check_grid(grid)
+        z = _float_array(coeffs, "coeffs", 3)
+        if z.shape[2] != 4:
+            raise ValueError(f"coeffs must have shape (h1+1, h2+1, 4), got {z.shape}")
+        if not np.all(np.isfinite(z)):
+            raise ValueError("coeffs must be finite")
+        h1, h2 = z.shape[0] - 1, z.shape[1] - 1
+        return cls(_core._Bubble.from_fourier(z.reshape(-1, 4), h1, h2, grid._g), grid)
+
+    def deform(self, direction, value: float, epsilon: float) -> Bubble:
+        """One fixation of Appendix A, in place: ``rho(o) += g_b(o) q(b)``; returns ``self``.
+
+        ``direction`` is the fixation ``(pan, tilt)`` in radians, ``value`` the observed range
+        there and ``epsilon`` the radius (great-circle angle, radians) of the compact bump
+        ``g_b(o) = (1 + cos(pi d / epsilon)) / 2`` for ``d < epsilon``, 0 beyond, with ``d`` the
+        angle between ``b`` and ``o``. ``q(b) = value - rho(b)`` (read at the cell nearest ``b``)
+        so the surface passes through the observation at ``b`` and is pulled towards it nearby.
+        Starting from :meth:`sphere` (``rho(b, 0) = rho_0``), a sparse sequence of fixations
+        builds a continuous surface. Non-finite cells inside the bump take ``value``.
+        """
+        try:
+            pan, tilt = direction
+        except (TypeError, ValueError):
+            raise ValueError("direction must be a (pan, tilt) pair in radians") from None
+        pan, tilt = _as_float(pan, "direction"), _as_float(tilt, "direction")
+        value = _as_float(value, "value")
+        epsilon = _as_float(epsilon, "epsilon")
+        self._b.deform(pan, tilt, value, epsilon)
+        return self
+
+    # ---------------------------------------------------------------------------------- storage
+    def save(self, path) -> None:
+        """Write the bubble to an ``.npz`` file (plain arrays only, no pickle)."""
+        names = sorted(self.channels)
+        arrays = {
+            "format": np.array(_NPZ_FORMAT),
+            "ranges": self.ranges,
+            "grid": np.array(
+                [self._grid.n_pan, self._grid.tilt_min, self._grid.tilt_max, self._grid.n_tilt],
+                dtype=np.float64,
+            ),
+            "pose": np.array(self.pose, dtype=np.float64),
+            "channel_names": np.array(names, dtype=np.str_).reshape(len(names)),
+        }
+        for i, name in enumerate(names):
+            arrays[f"channel_{i}"] = self.channel(name)
+        with open(os.fspath(path), "wb") as f:
+            np.savez_compressed(f, **arrays)
+
+    @classmethod
+    def load(cls, path) -> Bubble:
+        """Read a bubble written by :meth:`save` (``allow_pickle=False``)."""
+        path = os.fspath(path)
+        if not os.path.isfile(path):
+            raise ValueError(f"path: no such file {path!r}")
+        try:
+            data = np.load(path, allow_pickle=False)
+        except Exception as e:  # not an npz, or it needs pickle
+            raise ValueError(f"path: {path!r} is not a bubble .npz file ({e})") from None
+        with data:
+            keys = {"format", "ranges", "grid", "pose", "channel_names"}
+            if not keys <= set(data.files) or str(data["format"]) != _NPZ_FORMAT:
+                raise ValueError(f"path: {path!r} is not a bubble .npz file")
+            n_pan, tmin, tmax, n_tilt = data["grid"].tolist()
+            grid = BubbleGrid(int(n_pan), tmin, tmax, int(n_tilt))
+            names = [str(n) for n in data["channel_names"]]
+            channels = {name: data[f"channel_{i}"] for i, name in enumerate(names)}
+            return cls.from_ranges(data["ranges"], grid, tuple(data["pose"]), channels)
+
+    def save_pcd(self, path) -> None:
+        """Write a binary PCD file through PCL: an organized cloud (width n_pan, height n_tilt)
+        with x y z (float32, NaN for unknown/open cells), ``range`` (float64, NaN and +inf kept)
+        and one float64 field per channel; the pose goes in VIEWPOINT. Channel names must be
+        letters, digits and ``_``."""
+        self._b.save_pcd(os.fspath(path))
+
+    @classmethod
+    def load_pcd(cls, path, grid: BubbleGrid, max_range: float = math.inf) -> Bubble:
+        """Read a PCD file through PCL onto ``grid``.
+
+        A file written by :meth:`save_pcd` comes back exactly (its size must match ``grid``).
+        Any other cloud with x y z fields is binned with :meth:`from_points` (non-finite points
+        skipped, ``max_range`` applied), its other scalar fields becoming channels.
+        """
+        grid = _check_grid(grid)
+        max_range = _as_float(max_range, "max_range")
+        if not max_range > 0:
+            raise ValueError(f"max_range must be > 0, got {max_range}")
+        return cls(_core._Bubble.load_pcd(os.fspath(path), grid._g, max_range), grid)
 
     def __repr__(self) -> str:
         r = self.ranges
