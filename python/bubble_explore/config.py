@@ -89,10 +89,12 @@ class FrontierConfig(_Strict):
     """Nearest-frontier baseline (Yamauchi 1997) on an occupancy grid."""
 
     resolution_m: float = Field(0.1, gt=0)
-    inflation_m: float = Field(0.35, ge=0, description="obstacle inflation (half robot width)")
+    inflation_m: float = Field(
+        0.6, ge=0, description="obstacle inflation: half the robot width plus a safety margin"
+    )
     min_frontier_cells: int = Field(8, ge=1)
     max_goals: int = Field(400, ge=1)
-    waypoint_spacing_m: float = Field(2.0, gt=0, description="path is driven in legs this long")
+    waypoint_spacing_m: float = Field(1.0, gt=0, description="path is driven in legs this long")
 
 
 class ExploreConfig(_Strict):
