@@ -55,8 +55,8 @@ class MapConfig(_Strict):
     use_descriptor: bool = Field(
         True, description="confirm a tau_p match by the bubble descriptor (beyond the thesis)"
     )
-    descriptor_rows: int = Field(8, ge=1, description="tilt parallels used by the descriptor")
-    descriptor_harmonics: int = Field(24, ge=1, description="pan harmonics per parallel")
+    descriptor_rows: int = Field(6, ge=1, description="tilt parallels used by the descriptor")
+    descriptor_harmonics: int = Field(16, ge=1, description="pan harmonics per parallel")
     descriptor_threshold: float = Field(
         0.35, gt=0, description="largest relative descriptor distance of the same place"
     )

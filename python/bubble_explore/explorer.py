@@ -216,7 +216,7 @@ def free_range(obs: Observation, pan: float, config: ExploreConfig) -> float:
     return float(fwd[sel].min())
 
 
-def footprint(obs: Observation, pose, max_points: int = 360) -> np.ndarray | None:
+def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | None:
     """Ground ring seen by the highest usable tilt parallel (thesis 3.4.1 area), map frame.
 
     Downward cells hit the ground at r cos(f2); +inf cells count as the max-range circle (for
@@ -308,6 +308,7 @@ class Explorer:
         self.moves = 0
         self.closures: list = []
         self.decision_s: list = []
+        self.update_s: list = []  # on_arrival: directions, descriptor, assignment
         self.log: list = []  # one entry per base: estimated and true pose, node, kind
         self._last_obs: Observation | None = None
 
@@ -461,6 +462,13 @@ class Explorer:
     # arriving
     def on_arrival(self, obs: Observation, motion: Motion) -> int:
         """Fold the place reached by the pending action into the map; returns its node."""
+        t0 = time.perf_counter()
+        try:
+            return self._on_arrival(obs, motion)
+        finally:
+            self.update_s.append(time.perf_counter() - t0)
+
+    def _on_arrival(self, obs: Observation, motion: Motion) -> int:
         act = self.pending
         if act is None:
             raise RuntimeError("on_arrival: no pending action (call decide first)")
@@ -546,6 +554,7 @@ class Explorer:
             "log": self.log,
             "closures": [c.__dict__ for c in self.closures],
             "decision_s": list(self.decision_s),
+            "update_s": list(self.update_s),
         }
 
     def load_state(self, st: dict, tmap: TopoMap) -> None:
@@ -558,6 +567,7 @@ class Explorer:
         self.log = list(st["log"])
         self.closures = [ClosureRecord(**c) for c in st["closures"]]
         self.decision_s = list(st["decision_s"])
+        self.update_s = list(st.get("update_s", []))
 
 
 # --- the pipeline
@@ -734,6 +744,9 @@ def map_metrics(runs: list, world=None, config: ExploreConfig | None = None) -> 
         "decision_s_mean": float(
             np.mean([t for r in runs for t in r.explorer.decision_s] or [math.nan])
         ),
+        "update_s_mean": float(
+            np.mean([t for r in runs for t in r.explorer.update_s] or [math.nan])
+        ),
     }
 
 
@@ -832,10 +845,17 @@ def resolve_world(world, config: ExploreConfig, seed: int = 0):
     from pathlib import Path
 
     if not isinstance(world, (str, Path)):
+        if type(world).__name__ == "Cpet3dmDataset":
+            return DatasetWorld(world)
         return world
     from bubble_explore import sim
 
     name = str(world)
+    if Path(name).is_dir():
+        try:
+            return DatasetWorld(Path(name))
+        except ValueError as err:
+            raise ValueError(f"world: {name!r} is not a CPET3DM scan set: {err}") from None
     if name in sim.GENERATORS:
         fn = sim.GENERATORS[name]
         try:
@@ -858,7 +878,8 @@ def make_backend(world, start, config: ExploreConfig, seed: int):
     (the URG-04LX plus a 180 degree turn) or ``dataset`` (nearest recorded scan)."""
     mode = config.sensor.mode
     if mode == "dataset":
-        return DatasetBackend(world, start, config)
+        ds = world.dataset if isinstance(world, DatasetWorld) else world
+        return DatasetBackend(ds, start, config)
     return SimBackend(world, start, config, seed, hokuyo=(mode == "hokuyo"))
 
 
@@ -943,23 +964,33 @@ class SimBackend:
 
 
 class DatasetBackend:
-    """Nearest-scan mode (thesis 3.4.1): the robot is virtual, moves exactly as commanded, and is
-    served the recorded scan nearest to it, rotated into its heading. A move that would end
-    farther than ``reach`` from every recorded location fails and leaves the robot where it
-    was. ``world`` is a ``bubble_explore.datasets`` scan set (locations + bubbles)."""
+    """Nearest-scan mode (thesis 3.4.1): the robot is virtual and moves exactly as commanded;
+    at each base it is served the recorded scan nearest to it (a CPET3DM set through
+    ``bubble_explore.datasets.NearestScanSensor``), with pans from its own heading. A move that
+    would end farther than ``reach`` from every recorded location fails and leaves the robot
+    where it was. ``truth`` (optional) is the world the set was recorded in, for true coverage."""
 
     def __init__(self, dataset, start, config: ExploreConfig, reach: float | None = None):
+        from bubble_explore.bubble import BubbleGrid
+        from bubble_explore.datasets import Cpet3dmDataset, NearestScanSensor
+
+        if not isinstance(dataset, Cpet3dmDataset):
+            dataset = Cpet3dmDataset(dataset)
         self.ds = dataset
         self.config = config
+        s = config.sensor
+        self.grid = BubbleGrid(
+            s.n_pan, math.radians(s.tilt_min_deg), math.radians(s.tilt_max_deg), s.n_tilt
+        )
+        self.pans = np.asarray(self.grid.pans, dtype=np.float64)
+        self.tilts = np.asarray(self.grid.tilts, dtype=np.float64)
+        self.sensor = NearestScanSensor(dataset, self.grid, s.max_range_m)
         self.pose = np.asarray(start, dtype=np.float64).copy()
-        locs = np.asarray(_dataset_locations(dataset), dtype=np.float64)
-        if locs.ndim != 2 or locs.shape[0] == 0:
-            raise ValueError("dataset: has no scan locations")
-        self.locs = locs[:, :2]
+        self.locs = np.asarray(dataset.positions, dtype=np.float64)[:, :2]
         if reach is None:
             d = np.hypot(*(self.locs[:, None] - self.locs[None]).transpose(2, 0, 1))
             np.fill_diagonal(d, np.inf)
-            reach = 1.5 * float(np.median(d.min(axis=1))) if len(locs) > 1 else 10.0
+            reach = 1.5 * float(np.median(d.min(axis=1))) if len(self.locs) > 1 else 10.0
         self.reach = float(reach)
         self.h = config.robot.sensor_height_m
         self.served: list = []
@@ -977,16 +1008,10 @@ class DatasetBackend:
         return int(np.argmin(np.hypot(*(self.locs - np.asarray(xy)[:2]).T)))
 
     def sense(self) -> Observation:
-        k = self.nearest(self.pose)
-        self.served.append(k)
-        ranges, pans, tilts, yaw, max_range = _dataset_scan(self.ds, k)
-        # the scan's pan 0 is the recorded sensor's forward axis: turn it into the robot's
-        shift = wrap_angle(self.pose[2] - yaw)
-        n = pans.size
-        s = shift / (2 * math.pi / n)
-        r = np.roll(ranges, -int(round(s)), axis=1)
-        true = np.array([self.pose[0], self.pose[1], self.pose[2]])
-        return Observation(r, pans, tilts, true_pose=true, max_range=max_range,
+        b = self.sensor.scan(None, self.pose)
+        self.served.append(self.sensor.last_index)
+        return Observation(np.asarray(b.ranges), self.pans, self.tilts, bubble=b,
+                           true_pose=self.pose.copy(), max_range=self.sensor.max_range,
                            sensor_height=self.h)  # fmt: skip
 
     def drive(self, dalpha, distance) -> Motion:
@@ -994,28 +1019,31 @@ class DatasetBackend:
         dest = self.pose[:2] + distance * np.array([math.cos(a), math.sin(a)])
         rb = self.config.robot
         t = abs(dalpha) / rb.turn_rate_rps
+        self.pose[2] = a
         if np.hypot(*(self.locs[self.nearest(dest)] - dest)) > self.reach:
-            self.pose[2] = a
             return Motion(False, (dalpha, 0.0), "outside the data set", self.pose.copy(), t)
         self.pose = np.array([dest[0], dest[1], a])
         return Motion(True, (dalpha, distance), "", self.pose.copy(), t + distance / rb.speed_mps)
 
 
-def _dataset_locations(ds):
-    for name in ("locations", "positions"):
-        v = getattr(ds, name, None)
-        if v is not None:
-            return v() if callable(v) else v
-    raise ValueError("dataset: expected a scan set with `locations`")
+class DatasetWorld:
+    """A nearest-scan data set seen as a world: bounds around the recorded locations, a start
+    is valid within ``reach`` of one, and ``truth`` (the generating world, if known) answers
+    true coverage."""
 
+    def __init__(self, dataset, truth=None, margin: float = 5.0):
+        from bubble_explore.datasets import Cpet3dmDataset
 
-def _dataset_scan(ds, k):
-    """(ranges (n_tilt, n_pan), pans, tilts, sensor yaw, max_range) of scan k."""
-    b = ds.bubble(k) if hasattr(ds, "bubble") else ds[k]
-    ranges = np.asarray(b.ranges, dtype=np.float64)
-    g = b.grid
-    pans = np.asarray(g.pans() if callable(g.pans) else g.pans, dtype=np.float64)
-    tilts = np.asarray(g.tilts() if callable(g.tilts) else g.tilts, dtype=np.float64)
-    yaw = float(b.pose[2]) if getattr(b, "pose", None) is not None else 0.0
-    mr = float(getattr(ds, "max_range", 30.0))
-    return ranges, pans, tilts, yaw, mr
+        self.dataset = dataset if isinstance(dataset, Cpet3dmDataset) else Cpet3dmDataset(dataset)
+        p = np.asarray(self.dataset.positions)[:, :2]
+        self.bounds = (p[:, 0].min() - margin, p[:, 0].max() + margin,
+                       p[:, 1].min() - margin, p[:, 1].max() + margin)  # fmt: skip
+        self.truth = truth
+        if truth is not None:
+            self.visible_ground = truth.visible_ground
+            self.traversable_mask = truth.traversable_mask
+
+    def is_free(self, x, y):
+        if self.truth is not None:
+            return bool(self.truth.is_free(x, y))
+        return True
