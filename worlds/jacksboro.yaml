@@ -1,6 +1,6 @@
-# A real elevation model (matplotlib's jacksboro_fault_dem.npz) rescaled to 40 m, 4 m of relief.
+# A real elevation model (matplotlib's jacksboro_fault_dem.npz) rescaled to 60 m, 2.5 m of relief.
 generator: dem
 params:
   name: jacksboro
-  size: 40.0
-  relief: 4.0
+  size: 60.0
+  relief: 2.5

@@ -461,7 +461,7 @@ def planetary(
 
 
 def dem(
-    name: str = "jacksboro", size: float = 40.0, relief: float = 4.0, resolution: float = 0.5
+    name: str = "jacksboro", size: float = 60.0, relief: float = 2.5, resolution: float = 0.5
 ) -> World:
     """A real elevation model rescaled to a robot-sized area: matplotlib's sample
     ``jacksboro_fault_dem.npz``, ``size`` metres along x, heights rescaled to ``relief`` metres
