@@ -94,3 +94,19 @@ def test_seeded_runs_repeat_bit_for_bit():
     a, b, c = run(3), run(3), run(4)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_sense_scans_from_the_true_pose_and_reports_odometry():
+    from bubble_explore import BubbleGrid
+
+    w = sim.flat(40.0)
+    w.add_obstacles([sim.worlds.make_wall(w.ground, (6.0, -10.0), (6.0, 10.0), 0.2, 3.0)])
+    r = sim.Robot(w, pose=(0.0, 0.0, 0.0), encoder_noise=0.2, seed=2)
+    r.translate(2.0)
+    laser = sim.Laser3D(BubbleGrid(360, -0.2, 0.2, 5), max_range=20.0, mast_height=0.5)
+    b = r.sense(laser)
+    assert b.pose == pytest.approx(tuple(r.odometry))
+    assert r.odometry[0] != pytest.approx(r.true_pose[0])
+    # The wall is 6 - 0.1 - x_true ahead along pan 0, tilt 0.
+    assert b.ranges[2, 0] == pytest.approx(5.9 - r.true_pose[0], abs=1e-4)
+    assert r.sense(laser, believed=False).pose == pytest.approx(tuple(r.true_pose))

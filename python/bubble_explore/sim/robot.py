@@ -127,6 +127,14 @@ class Robot:
         r = self.world_from_base[:3, :3]
         return (float(-math.asin(np.clip(r[2, 0], -1, 1))), float(math.atan2(r[2, 1], r[2, 2])))
 
+    def sense(self, sensor, believed: bool = True):
+        """A scan by ``sensor`` (e.g. :class:`Laser3D`) from the true pose; the bubble carries
+        the odometry pose (what the robot believes) unless ``believed`` is False."""
+        bubble = sensor.scan(self.world, self._true)
+        if believed:
+            bubble.pose = tuple(float(v) for v in self._odom)
+        return bubble
+
     def rotate(self, dalpha: float) -> MotionResult:
         """Turn in place by ``dalpha`` radians (counter-clockwise positive)."""
         dalpha = float(dalpha)
