@@ -30,6 +30,8 @@ _SUBMODULES = {
 
 
 def __getattr__(name):
+    if name == "explore":  # bubble_explore.explore(world, starts=..., robots=1, seed=0, ...)
+        return importlib.import_module("bubble_explore.explorer").explore
     if name in _SUBMODULES:
         return importlib.import_module(f"bubble_explore.{name}")
     raise AttributeError(f"module 'bubble_explore' has no attribute {name!r}")

@@ -174,7 +174,17 @@ def default_pose_corrector() -> PoseCorrector:
     def correct(prev: Observation, new: Observation, odom: np.ndarray) -> np.ndarray:
         a = prev.bubble if prev.bubble is not None else _as_bubble(prev)
         b = new.bubble if new.bubble is not None else _as_bubble(new)
-        res = pmod.align(a, b, initial=tuple(float(v) for v in odom))
+        try:
+            res = pmod.align(a, b, initial=tuple(float(v) for v in odom))
+        except Exception as err:  # a failed alignment keeps odometry for this move
+            correct.failures += 1
+            if correct.failures == 1:
+                warnings.warn(
+                    f"pose correction failed, odometry kept: {str(err)[:160]}", stacklevel=2
+                )
+            return odom
+        if not getattr(res, "converged", True):
+            return odom
         arr = np.asarray(
             [_get(res, k) for k in ("dx", "dy", "dalpha")]
             if not isinstance(res, (tuple, list, np.ndarray))
@@ -185,6 +195,7 @@ def default_pose_corrector() -> PoseCorrector:
             return odom
         return arr
 
+    correct.failures = 0
     return correct
 
 
