@@ -143,3 +143,29 @@ def test_bad_arguments():
         sim.flat().raycast([0, 0, 1], [[1, 0, 0]], -1.0)
     with pytest.raises(ValueError, match="triangles"):
         sim.RayCaster(sim.Mesh(np.zeros((3, 3)), np.array([[0, 1, 5]])))
+
+
+def test_raycast_is_deterministic_across_threads_and_calls():
+    w = sim.planetary(seed=3)
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(20000, 3))
+    d[:, 2] = -np.abs(d[:, 2])
+    o = [0.0, 0.0, float(w.height(0.0, 0.0)) + 1.0]
+    a = w.raycast(o, d, 40.0, n_threads=1)
+    b = w.raycast(o, d, 40.0, n_threads=4)
+    c = w.raycast(o, d, 40.0)
+    assert np.array_equal(a, b) and np.array_equal(a, c)
+    assert np.isfinite(a).mean() > 0.5 and np.isposinf(a).any()
+    assert np.all(a[np.isfinite(a)] <= 40.0)
+
+
+def test_raycaster_rejects_bad_arrays():
+    caster = sim.flat().caster
+    with pytest.raises(TypeError, match="directions"):
+        caster.cast([0, 0, 1], [["a", "b", "c"]], 10.0)
+    with pytest.raises(ValueError, match="origins"):
+        caster.cast(np.zeros((2, 3)), np.ones((3, 3)), 10.0)
+    with pytest.raises(ValueError, match="finite"):
+        caster.cast([np.nan, 0, 1], np.ones((3, 3)), 10.0)
+    r = caster.cast([0, 0, 1], [[0, 0, 0], [0, 0, -2]], 10.0)
+    assert np.isnan(r[0]) and r[1] == pytest.approx(1.0)
