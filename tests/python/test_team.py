@@ -185,3 +185,22 @@ def test_knowledge_keeps_latest_as_current_and_ignores_duplicates():
     assert kn.receive_position(1, 1, (2, 0), 2.0)  # a delayed older one goes to the past
     np.testing.assert_array_equal(kn.current[1], [5, 0])
     assert len(kn.previous) == 2 and len(kn.seen) == 3
+
+
+def test_coverage_raster_matches_exact_disks_and_grows():
+    from bubble_explore.team.utility import CoverageRaster
+
+    rng = np.random.default_rng(4)
+    ras = CoverageRaster(radius=5.0, res=0.25)
+    pts = rng.uniform(-20, 20, (30, 2))
+    ras.add(pts[:15])
+    ras.add(pts[15:] + 200.0)  # far outside the first extent: the grid grows
+    allp = np.vstack([pts[:15], pts[15:] + 200.0])
+    q = np.vstack([rng.uniform(-25, 25, (400, 2)), rng.uniform(175, 225, (400, 2))])
+    d = np.min(np.hypot(q[:, None, 0] - allp[None, :, 0], q[:, None, 1] - allp[None, :, 1]), 1)
+    got = ras.covered(q)
+    clear = np.abs(d - 5.0) > 0.25 * math.sqrt(2)  # away from disk edges the answer is exact
+    np.testing.assert_array_equal(got[clear], d[clear] <= 5.0)
+    idx = PositionIndex(cell=5.0)
+    idx.add(allp)
+    np.testing.assert_array_equal(idx.any_within(q[clear], 5.0), d[clear] <= 5.0)

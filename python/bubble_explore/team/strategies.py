@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bubble_explore.team.utility import PositionIndex, thesis_log_utility
+from bubble_explore.team.utility import CoverageRaster, PositionIndex, thesis_log_utility
 
 
 @dataclass
@@ -36,13 +36,16 @@ class TeamKnowledge:
     seq: dict = field(default_factory=dict)  # j -> set of position sequence numbers received
     claims: dict = field(default_factory=dict)  # j -> (target xy, claim seq)
     previous: PositionIndex = None  # earlier positions of the others (the product of eq. 4.1)
-    seen: PositionIndex = None  # every position of the others (coverage strategy)
+    seen: PositionIndex = None  # every position of the others
+    covered: CoverageRaster = None  # their disks of the coverage radius (coverage strategy)
 
     def __post_init__(self):
         if self.previous is None:
-            self.previous = PositionIndex(cell=10.0, floor=self.floor)
+            self.previous = PositionIndex(floor=self.floor)
         if self.seen is None:
             self.seen = PositionIndex(cell=max(self.coverage_radius, 1.0), floor=self.floor)
+        if self.covered is None:
+            self.covered = CoverageRaster(self.coverage_radius, res=0.5)
 
     def receive_position(self, j: int, seq: int, xy, now: float) -> bool:
         """Record robot j's position number ``seq``; returns False for a duplicate."""
@@ -60,6 +63,7 @@ class TeamKnowledge:
         else:
             self.previous.add(xy)  # a late (delayed or re-sent) older position
         self.seen.add(xy)
+        self.covered.add(xy)
         claim = self.claims.get(j)
         if claim is not None and claim[1] <= latest:
             self.claims.pop(j)  # the claimed move has ended
@@ -170,11 +174,9 @@ class CoverageStrategy(Strategy):
         targets = np.asarray(targets, dtype=float)
         if len(knowledge.seen) == 0:
             return np.ones(len(targets))
-        out = np.empty(len(targets))
-        for k, t in enumerate(targets):
-            covered = knowledge.seen.any_within(t + r * _DISK, r)
-            out[k] = 1.0 - covered.mean()
-        return out
+        pts = (targets[:, None, :] + r * _DISK[None, :, :]).reshape(-1, 2)
+        covered = knowledge.covered.covered(pts).reshape(len(targets), len(_DISK))
+        return 1.0 - covered.mean(axis=1)
 
     def scores(self, origin, targets, base, knowledge):
         origin = np.asarray(origin, dtype=float)
