@@ -34,41 +34,27 @@ void require_shape(const Surface& s, const BubbleGrid& g, const std::string& wha
     }
 }
 
-// atan(t) for |t| <= 1, absolute error below 1e-5 rad (Abramowitz & Stegun 4.4.49).
+// atan(t) for |t| <= 1 as t P(t^2), P of degree 8 fitted for minimax error; absolute error
+// below 6e-9 rad (checked on 4e6 points of [0, 1]).
+constexpr double kAtanCoeffs[9] = {
+    0.9999998863776589,   -0.3333259702140064,   0.19985906881193433,
+    -0.1416123106614971,  0.10498955819390553,   -0.072348819756267,
+    0.039781551675999255, -0.014401579870317567, 0.0024567846080613084};
+constexpr double kAtanError = 6e-9;
+
 inline double atan_unit(double t) {
     const double t2 = t * t;
-    return t *
-           (0.99997726 +
-            t2 * (-0.33262347 +
-                  t2 * (0.19354346 + t2 * (-0.11643287 + t2 * (0.05265332 - t2 * 0.01172120)))));
-}
-
-// atan2(y, x) for x >= 0 (a tilt), within 1e-5 rad.
-inline double fast_atan2_right(double y, double x) {
-    const double ay = std::abs(y);
-    if (ay <= x) return atan_unit(y / x);
-    const double a = 0.5 * M_PI - atan_unit(x / ay);
-    return y < 0.0 ? -a : a;
-}
-
-// Pan in [0, 2 pi), within 1e-5 rad.
-inline double fast_pan(double y, double x) {
-    const double ax = std::abs(x), ay = std::abs(y);
-    double a = ax >= ay ? atan_unit(ay / ax) : 0.5 * M_PI - atan_unit(ax / ay);
-    if (x < 0.0) a = M_PI - a;
-    return y < 0.0 ? kTwoPi - a : a;
+    double p = kAtanCoeffs[8];
+    for (int i = 7; i >= 0; --i) p = p * t2 + kAtanCoeffs[i];
+    return p * t;
 }
 
 #if BUBBLE_HAVE_AVX2_KERNEL
 // atan_unit on four lanes.
 __attribute__((target("avx2,fma"))) inline __m256d atan_unit4(__m256d t) {
     const __m256d t2 = _mm256_mul_pd(t, t);
-    __m256d p = _mm256_set1_pd(-0.01172120);
-    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(0.05265332));
-    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(-0.11643287));
-    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(0.19354346));
-    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(-0.33262347));
-    p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(0.99997726));
+    __m256d p = _mm256_set1_pd(kAtanCoeffs[8]);
+    for (int i = 7; i >= 0; --i) p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(kAtanCoeffs[i]));
     return _mm256_mul_pd(p, t);
 }
 #endif
@@ -105,7 +91,7 @@ inline void sqrt_in_place(double* v, int n) {
 
 // Grid index arithmetic shared by from_points and the open rays: the cell nearest to a direction
 // by rounding (pan periodic), or -1 when the direction lies outside the tilt band. Direct index
-// computation, no search: fast arctangents (error < 1e-5 rad) give the pan/tilt in cell units;
+// computation, no search: fast arctangents (error < kAtanError) give the pan/tilt in cell units;
 // a direction within that slack of a cell boundary is flagged and rounded again with std::atan2,
 // so the result equals exact rounding of the true angles.
 class CellIndexer {
@@ -119,8 +105,8 @@ class CellIndexer {
           inv_pan_(g.n_pan() / kTwoPi),
           tilt_min_(g.tilt_min()),
           inv_tilt_(g.n_tilt() > 1 ? 1.0 / g.tilt_step() : 1.0 / g.pan_step()),
-          pan_slack_(2e-5 * inv_pan_),
-          tilt_slack_(2e-5 * inv_tilt_) {}
+          pan_slack_(4.0 * kAtanError * inv_pan_),
+          tilt_slack_(4.0 * kAtanError * inv_tilt_) {}
 
     // Branch-free fast path (vectorizable): a cell, kOutside, or kAmbiguous (near a boundary).
     // With one tilt the band [tilt - pan_step/2, tilt + pan_step/2] is "cell" 0.

@@ -149,4 +149,15 @@ void save_pcd(const Bubble& bubble, const std::string& path);
 Bubble load_pcd(const std::string& path, const BubbleGrid& grid,
                 double max_range = std::numeric_limits<double>::infinity());
 
+// Peer for the benchmark (bench/bubble_from_points.py), in bubble_pcl_peer.cpp: PCL's
+// pcl::RangeImageSpherical::createFromPointCloud on the same cloud and angular grid (resolution
+// pan_step x tilt_step, laser frame, no noise level, no border). The cloud is converted to
+// pcl::PointXYZ once; `seconds` holds the wall time of each of `repeats` calls. `ranges` is the
+// last range image's valid pixels binned onto `grid` (nearest per cell, NaN elsewhere).
+struct PeerTiming {
+    std::vector<double> seconds;
+    Surface ranges;
+};
+PeerTiming pcl_range_image_spherical(const Points& points, const BubbleGrid& grid, int repeats);
+
 }  // namespace bubble
