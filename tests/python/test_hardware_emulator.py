@@ -197,3 +197,66 @@ def test_fault_arguments_checked():
         em.make_world("atlantis")
     with pytest.raises(ValueError, match="segments"):
         em.WallWorld(np.zeros((3, 2)))
+
+
+def test_omnidirectional_from_scans_matches_simulator():
+    from bubble_explore import sim
+    from bubble_explore.hardware import motion
+
+    world = sim.office()
+    pose = np.array([3.0, 0.2, 0.4])
+    hok = sim.Hokuyo(mount_height=0.4, noise=False)
+    first, second = hok.scan(world, pose), hok.scan(world, pose + np.array([0, 0, np.pi]))
+    inc = 2 * np.pi / 1024
+    got = motion.omnidirectional_from_scans(first, second, (44 - 384) * inc, inc)
+    want = hok.omnidirectional_ranges(world, pose)[0]
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    np.testing.assert_array_equal(got[ok], want[ok])
+    with pytest.raises(ValueError, match="second"):
+        motion.omnidirectional_from_scans(first, second[:-1], 0.0, inc)
+
+
+def test_office_emulator_serves_the_simulators_hokuyo():
+    from bubble_explore import sim
+
+    e = em.RobotEmulator(em.make_world("office"))
+    try:
+        cmd = hk.DataCommand("GD", 44, 725, 1)
+        mm = e.hokuyo.measure(cmd)
+        truth = sim.Hokuyo(mount_height=0.4, noise=False).measure_mm(
+            e.robot.world.world, np.array(e.robot.truth())
+        )
+        np.testing.assert_array_equal(mm, truth)
+    finally:
+        e.close()
+
+
+def test_turn_scan_backend_drives_and_senses_on_the_emulators():
+    from bubble_explore.hardware import motion
+
+    params = jg.JaguarParams(max_linear=2.0, max_angular=4.0)
+    e = em.RobotEmulator(em.make_world("office"), params=params).start()
+    jc = jg.JaguarClient("127.0.0.1", e.jaguar.port, params)
+    hc = hk.HokuyoClient("127.0.0.1", e.hokuyo.port)
+    backend = motion.backend_from_clients(jc, hc, sensor_height=0.4)
+    jc.start()
+    hc.start()
+    try:
+        time.sleep(0.3)
+        x0, y0, a0 = e.robot.truth()  # standing still: the heading the bubble refers to
+        obs = backend.sense()
+        assert obs.ranges.shape == (1, 1024)
+        m = backend.drive(0.3, 1.5)
+        x1, y1, a1 = e.robot.truth()
+    finally:
+        jc.close()
+        hc.close()
+        e.close()
+    assert m.ok
+    assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(1.5, abs=0.05)
+    assert m.odometry[1] == pytest.approx(math.hypot(x1 - x0, y1 - y0), abs=0.01)
+    assert m.odometry[0] == pytest.approx(math.remainder(a1 - a0, 2 * math.pi), abs=0.02)
+    assert math.remainder(a1 - a0, 2 * math.pi) == pytest.approx(0.3, abs=0.03)
+    # Forward (pan 0) the corridor is open along +x; the bubble saw the wall behind at x = 0.
+    assert obs.ranges[0, 512] == pytest.approx(x0, abs=0.1)

@@ -94,6 +94,7 @@ class SimWorld:
         self.world = world
         self.name = world.name
         self.starts = list(world.starts)
+        self._hokuyo = None
 
     def scan(self, pose, angles, max_range: float, height: float = 0.4) -> np.ndarray:
         x, y, th = pose
@@ -103,7 +104,18 @@ class SimWorld:
         return np.asarray(self.world.raycast(np.array([x, y, z]), dirs, max_range), dtype=float)
 
     def collides(self, x: float, y: float, radius: float) -> bool:
-        return bool(np.asarray(self.world.collides(x, y, radius)))
+        if bool(np.asarray(self.world.collides(x, y, radius))):
+            return True
+        return float(np.asarray(self.world.slope(x, y))) > self.world.max_slope
+
+    def measure_mm(self, pose, mount_height: float, noise: bool, seed: int) -> np.ndarray:
+        """(682,) URG-04LX readings (mm or error codes) from ``bubble_explore.sim.Hokuyo``, the
+        model the pure-Python runs use; one seeded generator per emulator."""
+        if self._hokuyo is None or self._hokuyo.mount_height != mount_height:
+            from bubble_explore import sim
+
+            self._hokuyo = sim.Hokuyo(mount_height=mount_height, seed=seed, noise=noise)
+        return self._hokuyo.measure_mm(self.world, np.asarray(pose, dtype=float))
 
 
 def make_world(name: str, seed: int = 0):
@@ -354,7 +366,8 @@ class JaguarEmulator:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
         self._delay.close()
         self.sock.close()
 
@@ -426,9 +439,9 @@ class JaguarEmulator:
 class HokuyoEmulator:
     """TCP server emulating a URG-04LX speaking SCIP 2.0 (SCIP2.0, VV, PP, II, BM, QT, RS, TM,
     GD/GS polling, MD/MS streaming at the scan rate). Ranges come from the world at the robot's
-    laser pose: no return within DMAX is error code 1, hits nearer than DMIN are error code 0.
-
-    ``noise_std`` (metres, seeded) adds Gaussian range noise.
+    laser pose: in a ``bubble_explore.sim`` world from ``sim.Hokuyo`` (with its noise model when
+    ``noise_std > 0``), in a :class:`WallWorld` by exact ray casting plus Gaussian ``noise_std``
+    (metres, seeded). No return within DMAX is error code 1, other errors code 6.
     """
 
     def __init__(
@@ -446,6 +459,7 @@ class HokuyoEmulator:
         self.params = params or hk.HokuyoParams()
         self.faults = faults or Faults()
         self.noise_std = noise_std
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.scip2_status = scip2_status
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -472,7 +486,8 @@ class HokuyoEmulator:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
         for c in list(self._conns):
             try:
                 c.close()
@@ -493,14 +508,19 @@ class HokuyoEmulator:
             [steps[i * cmd.cluster : (i + 1) * cmd.cluster].mean() for i in range(n)]
         )
         pose = self.robot.laser_pose()
-        r = self.robot.world.scan(
-            pose, p.step_angle(centres), p.dmax / 1000.0, self.robot.laser_offset[2]
-        )
+        world = self.robot.world
+        if hasattr(world, "measure_mm") and p == hk.HokuyoParams():
+            full = world.measure_mm(pose, self.robot.laser_offset[2], self.noise_std > 0, self.seed)
+            idx = np.clip(np.round(centres).astype(int) - p.amin, 0, len(full) - 1)
+            mm = full[idx]
+            self.last_scan_truth = (pose, mm)
+            return mm
+        r = world.scan(pose, p.step_angle(centres), p.dmax / 1000.0, self.robot.laser_offset[2])
         if self.noise_std > 0:
             r = r + self.rng.normal(0.0, self.noise_std, r.shape)
         mm = np.where(np.isfinite(r), np.round(r * 1000.0), hk.NO_ECHO_CODE).astype(np.int64)
         mm[(mm > p.dmax)] = hk.NO_ECHO_CODE
-        mm[(mm < p.dmin) & (mm != hk.NO_ECHO_CODE)] = 0
+        mm[(mm < p.dmin) & (mm != hk.NO_ECHO_CODE)] = hk.ERROR_CODE
         if cmd.chars == 2:
             mm = np.minimum(mm, 4095)
         self.last_scan_truth = (pose, mm)
@@ -686,7 +706,8 @@ class RobotEmulator:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
         self.jaguar.close()
         self.hokuyo.close()
 

@@ -29,6 +29,7 @@ TIMESTAMP_WRAP = 1 << 24
 # Error codes below DMIN; code 1 ("reflected light has low intensity") is what a URG-04LX reports
 # when nothing returns the beam, so the emulator sends it for open space.
 NO_ECHO_CODE = 1
+ERROR_CODE = 6  # a lost beam or a return nearer than DMIN (as bubble_explore.sim.Hokuyo)
 
 DATA_COMMANDS = {"GD": 3, "GE": 6, "GS": 2, "MD": 3, "ME": 6, "MS": 2}
 INFO_COMMANDS = ("VV", "PP", "II")

@@ -1,0 +1,306 @@
+"""Driving the explorer's moves on a real (or emulated) base, ROS-free.
+
+:class:`TurnScanBackend` is an explorer backend (``bubble_explore.explorer.Backend``) over three
+callables a transport supplies — the latest odometry, the next laser scan, and a velocity command
+— so the ROS node only wires topics to it:
+
+- ``sense()`` builds the omnidirectional bubble the thesis built with its 240 degree laser: a scan,
+  a turn in place by pi, a second scan, a turn back (:func:`omnidirectional_from_scans`).
+- ``drive(dalpha, distance)`` rotates, then translates, closing the loop on odometry, stopping
+  early for an obstacle ahead or when the base makes no progress (blocked).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def omnidirectional_from_scans(
+    first: np.ndarray,
+    second: np.ndarray,
+    angle_min: float,
+    increment: float,
+    turn: float = math.pi,
+    n_pan: int = 1024,
+) -> np.ndarray:
+    """(n_pan,) ranges at pans k 2 pi / n_pan (CCW from the forward axis at the first scan) from
+    two scans with the same geometry, the second taken after turning in place by ``turn``.
+
+    A pan comes from the first scan where it lies in its field of view, else from the second;
+    pans neither covers are NaN. Ranges keep their conventions (+inf open, NaN no measurement).
+    With the URG-04LX (increment 2 pi / 1024) this is ``sim.Hokuyo.omnidirectional_ranges``.
+    """
+    first = np.asarray(first, dtype=float).reshape(-1)
+    second = np.asarray(second, dtype=float).reshape(-1)
+    if first.shape != second.shape:
+        raise ValueError(f"second must have the shape of first {first.shape}, got {second.shape}")
+    if not increment > 0:
+        raise ValueError(f"increment must be > 0, got {increment}")
+    n = first.size
+    pans = np.arange(n_pan) * (2.0 * math.pi / n_pan)
+    rel = (pans + math.pi) % (2.0 * math.pi) - math.pi
+    i1 = np.rint((rel - angle_min) / increment).astype(int)
+    rel2 = (pans - turn + math.pi) % (2.0 * math.pi) - math.pi
+    i2 = np.rint((rel2 - angle_min) / increment).astype(int)
+    out = np.full(n_pan, np.nan)
+    in1 = (i1 >= 0) & (i1 < n)
+    out[in1] = first[i1[in1]]
+    in2 = ~in1 & (i2 >= 0) & (i2 < n)
+    out[in2] = second[i2[in2]]
+    return out
+
+
+@dataclass
+class Scan:
+    """A laser scan in metres with the exploration conventions (+inf open, NaN error)."""
+
+    ranges: np.ndarray
+    angle_min: float
+    increment: float
+    stamp: float  # host monotonic time of arrival
+
+
+class Stopped(Exception):
+    """Raised inside a move when the mission is stopped."""
+
+
+class TurnScanBackend:
+    """An explorer backend on a base driven by velocity commands (see the module docstring).
+
+    ``odom() -> (x, y, theta)`` latest odometry or None; ``scan(after) -> Scan | None`` the newest
+    scan that arrived after host time ``after`` (None if none yet); ``command(v, w)`` sends a
+    velocity. ``paused`` / ``stopped`` are events a caller sets.
+    """
+
+    def __init__(
+        self,
+        odom: Callable[[], tuple | None],
+        scan: Callable[[float], Scan | None],
+        command: Callable[[float, float], None],
+        max_linear: float = 1.0,
+        max_angular: float = 0.4,
+        sensor_height: float = 0.4,
+        max_range: float = 5.6,
+        robot_width: float = 0.7,
+        stop_distance: float = 0.35,
+        angle_tolerance: float = 0.015,
+        distance_tolerance: float = 0.02,
+        rate: float = 50.0,
+        angular_decel: float = 10.0,
+        linear_decel: float = 4.0,
+        settle: float = 0.1,
+        n_pan: int = 1024,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        self.odom, self.scan, self.command = odom, scan, command
+        self.max_linear, self.max_angular = float(max_linear), float(max_angular)
+        self.sensor_height, self.max_range = float(sensor_height), float(max_range)
+        self.robot_width = float(robot_width)
+        self.stop_distance = float(stop_distance)
+        self.angle_tolerance, self.distance_tolerance = angle_tolerance, distance_tolerance
+        self.period = 1.0 / rate
+        self.angular_decel, self.linear_decel = float(angular_decel), float(linear_decel)
+        self.settle = settle
+        self.n_pan = n_pan
+        self.clock = clock
+        self.paused = threading.Event()
+        self.stopped = threading.Event()
+        self.last_scan: Scan | None = None
+        self._ref_heading: float | None = None
+        self.moves = 0
+
+    # explorer Backend protocol
+    def reseed(self, seed: int, move: int, phase: int) -> None:
+        """Real sensors are not seeded; nothing to do."""
+
+    def get_state(self) -> dict:
+        p = self._pose()
+        return {"odom": [float(v) for v in p]}
+
+    def set_state(self, state: dict) -> None:
+        """On resume the base is wherever it stopped; odometry goes on from there."""
+
+    # helpers
+    def _tick(self) -> None:
+        if self.stopped.is_set():
+            self.command(0.0, 0.0)
+            raise Stopped()
+        while self.paused.is_set():
+            self.command(0.0, 0.0)
+            time.sleep(self.period)
+            if self.stopped.is_set():
+                raise Stopped()
+        time.sleep(self.period)
+
+    def _pose(self, timeout: float = 10.0) -> np.ndarray:
+        t0 = self.clock()
+        while True:
+            p = self.odom()
+            if p is not None:
+                return np.asarray(p, dtype=float)
+            if self.clock() - t0 > timeout:
+                raise TimeoutError("no odometry")
+            self._tick()
+
+    def _next_scan(self, timeout: float = 10.0) -> Scan:
+        after = self.clock()
+        while True:
+            s = self.scan(after)
+            if s is not None:
+                self.last_scan = s
+                return s
+            if self.clock() - after > timeout:
+                raise TimeoutError("no laser scan")
+            self.command(0.0, 0.0)
+            self._tick()
+
+    def _stop_and_settle(self) -> None:
+        t0 = self.clock()
+        while self.clock() - t0 < self.settle:
+            self.command(0.0, 0.0)
+            self._tick()
+
+    def rotate_to(self, target: float, timeout: float | None = None) -> float:
+        """Turn in place to odometry heading ``target``; returns the heading reached."""
+        th = self._pose()[2]
+        timeout = timeout or 4.0 + 3.0 * abs(wrap(target - th)) / self.max_angular
+        t0 = self.clock()
+        while True:
+            th = self._pose()[2]
+            err = wrap(target - th)
+            if abs(err) < self.angle_tolerance or self.clock() - t0 > timeout:
+                break
+            # Constant-deceleration profile with a floor, capped at the limit.
+            w = math.copysign(
+                min(self.max_angular, max(0.1, math.sqrt(2.0 * self.angular_decel * abs(err)))), err
+            )
+            self.command(0.0, w)
+            self._tick()
+        self._stop_and_settle()
+        return float(self._pose()[2])
+
+    def _blocked_ahead(self) -> bool:
+        s = self.scan(-1.0)
+        if s is None:
+            return False
+        a = s.angle_min + np.arange(s.ranges.size) * s.increment
+        r = s.ranges
+        ok = np.isfinite(r)
+        x, y = r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])
+        ahead = (x > 0) & (np.abs(y) < 0.5 * self.robot_width) & (x < self.stop_distance)
+        return bool(ahead.any())
+
+    def translate(self, distance: float) -> tuple[bool, float, str]:
+        """Drive ``distance`` metres straight ahead on odometry (holding the heading)."""
+        p0 = self._pose()
+        heading = p0[2]
+        sign = 1.0 if distance >= 0 else -1.0
+        goal = abs(distance)
+        t0 = self.clock()
+        timeout = 5.0 + 3.0 * goal / self.max_linear
+        last_progress, last_d = t0, 0.0
+        ok, reason = True, ""
+        while True:
+            p = self._pose()
+            d = sign * ((p[0] - p0[0]) * math.cos(heading) + (p[1] - p0[1]) * math.sin(heading))
+            left = goal - d
+            if left < self.distance_tolerance:
+                break
+            now = self.clock()
+            if d > last_d + 0.02:
+                last_progress, last_d = now, d
+            if now - last_progress > 1.5:
+                ok, reason = False, "blocked"
+                break
+            if now - t0 > timeout:
+                ok, reason = False, "timeout"
+                break
+            if sign > 0 and self._blocked_ahead():
+                ok, reason = False, "obstacle"
+                break
+            v = sign * min(self.max_linear, max(0.05, math.sqrt(2.0 * self.linear_decel * left)))
+            w = max(-self.max_angular, min(self.max_angular, 3.0 * wrap(heading - p[2])))
+            self.command(v, w)
+            self._tick()
+        self._stop_and_settle()
+        p = self._pose()
+        return ok, float(math.hypot(p[0] - p0[0], p[1] - p0[1])), reason
+
+    def sense(self):
+        from bubble_explore.bubble import Bubble, BubbleGrid
+        from bubble_explore.explorer import Observation
+
+        self._stop_and_settle()
+        th1 = self._pose()[2]
+        self._ref_heading = th1  # the heading the bubble's pan 0 refers to
+        s1 = self._next_scan()
+        th2 = self.rotate_to(wrap(th1 + math.pi))
+        s2 = self._next_scan()
+        self.rotate_to(th1)
+        turn = wrap(th2 - th1) % (2.0 * math.pi)
+        omni = omnidirectional_from_scans(
+            s1.ranges, s2.ranges, s1.angle_min, s1.increment, turn, self.n_pan
+        )
+        ranges = omni[None, :]
+        grid = BubbleGrid(self.n_pan, 0.0, 0.0, 1)
+        pans = np.arange(self.n_pan) * (2.0 * math.pi / self.n_pan)
+        bubble = Bubble.from_ranges(ranges, grid)
+        return Observation(
+            ranges,
+            pans,
+            np.zeros(1),
+            bubble=bubble,
+            max_range=self.max_range,
+            sensor_height=self.sensor_height,
+        )
+
+    def drive(self, dalpha: float, distance: float):
+        from bubble_explore.explorer import Motion
+
+        t0 = self.clock()
+        # Measured from the heading of the last bubble (turning back after sensing leaves a small
+        # residual), and to the heading the base ends with (where the next bubble is taken).
+        th0 = self._ref_heading if self._ref_heading is not None else self._pose()[2]
+        self.rotate_to(wrap(th0 + dalpha))
+        ok, done, reason = self.translate(distance)
+        th_end = self._pose()[2]
+        self.moves += 1
+        return Motion(ok, (wrap(th_end - th0), done), reason, None, self.clock() - t0)
+
+
+def backend_from_clients(jaguar, hokuyo, **kwargs) -> TurnScanBackend:
+    """A :class:`TurnScanBackend` straight over a :class:`~.jaguar.JaguarClient` and a
+    :class:`~.hokuyo.HokuyoClient` (no ROS): the explorer drives the devices (or emulators)."""
+    from bubble_explore.hardware.hokuyo import ranges_for_exploration
+
+    latest = {"scan": None}
+
+    def on_scan(s, host_time):
+        r = ranges_for_exploration(s.ranges, s.range_min, s.range_max)
+        latest["scan"] = Scan(r, s.angle_min, s.angle_increment, host_time)
+
+    hokuyo.on_scan = on_scan
+
+    def odom():
+        if not jaguar.connected or jaguar.encoders is None:
+            return None
+        o = jaguar.odom
+        return (o.x, o.y, o.theta)
+
+    def scan(after):
+        s = latest["scan"]
+        return s if s is not None and s.stamp > after else None
+
+    kwargs.setdefault("max_linear", jaguar.params.max_linear)
+    kwargs.setdefault("max_angular", jaguar.params.max_angular)
+    return TurnScanBackend(odom, scan, jaguar.drive, **kwargs)
