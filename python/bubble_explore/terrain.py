@@ -117,6 +117,12 @@ def _check_height(sensor_height) -> float:
     return h
 
 
+def _check_threads(n_threads) -> int:
+    if isinstance(n_threads, bool) or int(n_threads) != n_threads or n_threads < 1:
+        raise ValueError(f"n_threads must be an integer >= 1, got {n_threads!r}")
+    return int(n_threads)
+
+
 def _check_angle(value, name: str) -> float:
     v = float(value)
     if not math.isfinite(v) or abs(v) >= math.pi / 2:
@@ -260,6 +266,7 @@ def slope_map(
     max_distance: float = math.inf,
     reweight_passes: int = 2,
     tilt_slope_min_run: float = 0.05,
+    n_threads: int = 1,
 ) -> SlopeMap:
     """The local slope map of ``bubble`` seen from ``sensor_height`` m above the ground (2.3).
 
@@ -284,6 +291,8 @@ def slope_map(
         Returns farther than this horizontally are ignored, m.
     reweight_passes : int
         Passes re-weighting residuals by their range-noise variance (0: plain least squares).
+    n_threads : int
+        Threads sharing the pans (the result does not depend on it).
     """
     ranges, grid, g = _bubble_parts(bubble, grid)
     h = _check_height(sensor_height)
@@ -298,7 +307,7 @@ def slope_map(
         reweight_passes,
         tilt_slope_min_run,
     )
-    r = _core._slope_map(ranges, *g, h, pitch, roll, **opt)
+    r = _core._slope_map(ranges, *g, h, pitch, roll, **opt, n_threads=_check_threads(n_threads))
     return SlopeMap(
         kind=np.asarray(r["kind"], dtype=np.int8),
         theta=np.asarray(r["theta"]),
@@ -329,6 +338,7 @@ def elevation_map(
     grid=None,
     pitch: float | None = None,
     roll: float | None = None,
+    n_threads: int = 1,
 ) -> ElevationMap:
     """The local terrain map of ``bubble`` from its slope map (2.22-2.26).
 
@@ -347,6 +357,7 @@ def elevation_map(
         h,
         pitch,
         roll,
+        _check_threads(n_threads),
     )
     return ElevationMap(**{k: np.asarray(v) for k, v in r.items()})
 
@@ -356,10 +367,12 @@ def elevation_map(
 # --------------------------------------------------------------------------------------------
 
 
-def _level_dirs(grid_t, pitch, roll):
+def _level_dirs(grid_t, pitch, roll, with_cs=False):
+    """Levelled unit directions (n_tilt, n_pan, 3), and with ``with_cs`` their horizontal
+    lengths (exactly cos f2 for a level sensor, as in the core)."""
     n_pan, tmin, tmax, n_tilt = grid_t
     pans = np.arange(n_pan) * (2.0 * math.pi / n_pan)
-    tilts = np.linspace(tmin, tmax, n_tilt) if n_tilt > 1 else np.array([tmin])
+    tilts = _tilts(grid_t)
     c2, s2 = np.cos(tilts)[:, None], np.sin(tilts)[:, None]
     v = np.stack(
         [
@@ -369,9 +382,23 @@ def _level_dirs(grid_t, pitch, roll):
         ],
         axis=-1,
     )
-    if pitch != 0.0 or roll != 0.0:
+    level = pitch != 0.0 or roll != 0.0
+    if level:
         v = v @ _level_rotation(pitch, roll).T
-    return v
+    if not with_cs:
+        return v
+    cs = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2) if level else np.broadcast_to(c2, v.shape[:2])
+    return v, cs
+
+
+def _tilts(grid_t):
+    """The grid's tilts exactly as BubbleGrid computes them (last one is tilt_max)."""
+    _, tmin, tmax, n_tilt = grid_t
+    if n_tilt == 1:
+        return np.array([tmin])
+    t = tmin + np.arange(n_tilt) * ((tmax - tmin) / (n_tilt - 1))
+    t[-1] = tmax
+    return t
 
 
 def _level_rotation(pitch, roll):
@@ -401,18 +428,24 @@ def _search_numpy(d, z, valid, w0, w1, min_points):
         det = W * Wdd - Wd * Wd
         det_ok = det > 1e-12 * W * Wdd
         b = np.where(det_ok, (W * Wdz - Wd * Wz) / det, 0.0)
-        a = (Wz - b * Wd) / W
+        aw = Wz - b * Wd
+        wb = W * b
+        x = -aw
+        pos = wb > 0.0
+        below = np.where(pos, x < lo * wb, x > lo * wb)
+        above = np.where(pos, x > hi * wb, x < hi * wb)
         has_b = det_ok & (b != 0.0)
-        lam = np.where(has_b, -a / b, lo)
-        inside = has_b & (lam >= lo) & (lam <= hi)
+        inside = has_b & ~below & ~above
+        a = aw / W
         sse_in = Wzz - a * Wz - b * Wdz
-        lam_c = np.clip(np.where(np.isfinite(lam), lam, lo), lo, hi)
+        lam_in = -a / b
+        lam_c = np.where(has_b & above & ~below, hi, lo)
         sxz = Wdz - lam_c * Wz
         sxx = Wdd - 2.0 * lam_c * Wd + lam_c * lam_c * W
         b_c = sxz / sxx
         sse_c = Wzz - b_c * sxz
         b = np.where(inside, b, b_c)
-        lam = np.where(inside, lam, lam_c)
+        lam = np.where(inside, lam_in, lam_c)
         sse = np.where(inside, sse_in, sse_c)
         ok = ((n[:, None] - s) >= min_points) & (inside | (sxx > 0.0))
         cost = np.where(ok, left[:, :n_max] + np.maximum(sse, 0.0), np.inf)
@@ -459,8 +492,7 @@ def slope_map_numpy(
         tilt_slope_min_run,
     )
     n_pan, n_tilt = g[0], g[3]
-    v = _level_dirs(g, pitch, roll)
-    cs = np.hypot(v[..., 0], v[..., 1])
+    v, cs = _level_dirs(g, pitch, roll, with_cs=True)
     sn = v[..., 2]
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(ranges) & (ranges > 0.0) & (sn < math.sin(min(opt["max_tilt"], 0.0)))
@@ -483,13 +515,17 @@ def slope_map_numpy(
     n = valid.sum(axis=1)
     mp = opt["min_points"]
     ones = np.ones_like(d)
-    best_s, best_b, best_lam, best_cost = _search_numpy(d, z, valid, ones, ones, mp)
-    w0 = ones
-    for _ in range(opt["reweight_passes"]):
-        b = np.where(best_s < n, best_b, 0.0)[:, None]
+    w0, w1 = ones, ones
+    passes = opt["reweight_passes"]
+    if passes == 0:
+        best_s, best_b, best_lam, best_cost = _search_numpy(d, z, valid, w0, w1, mp)
+    else:
         g0 = np.maximum(np.abs(sn), _GRAZE_FLOOR)
+        w0 = 1.0 / (g0 * g0)
+    for p in range(passes):
+        b = np.where(best_s < n, best_b, 0.0)[:, None] if p > 0 else np.zeros((n_pan, 1))
         g1 = np.maximum(np.abs(sn - b * cs), _GRAZE_FLOOR)
-        w0, w1 = 1.0 / (g0 * g0), 1.0 / (g1 * g1)
+        w1 = 1.0 / (g1 * g1)
         best_s, best_b, best_lam, best_cost = _search_numpy(d, z, valid, w0, w1, mp)
     sigma = max(opt["range_noise"], 1e-3)
     flat_cost = np.sum(np.where(valid, w0 * z * z, 0.0), axis=1)
@@ -512,7 +548,7 @@ def slope_map_numpy(
         sse = np.sum(np.where(valid, (z - model) ** 2, 0.0), axis=1)
         rms = np.where(enough, np.sqrt(sse / np.maximum(n, 1)), np.nan)
         tt = np.where(
-            valid & sloped[:, None] & (run >= opt["tilt_slope_min_run"]), np.arctan2(z, run), np.nan
+            valid & sloped[:, None] & (run >= opt["tilt_slope_min_run"]), np.arctan(z / run), np.nan
         )
     tilt_theta = np.full((n_pan, n_tilt), np.nan)
     np.put_along_axis(tilt_theta, rows, tt, axis=1)
@@ -541,12 +577,12 @@ def elevation_map_numpy(
     h = _check_height(slope_map.sensor_height if sensor_height is None else sensor_height)
     pitch = slope_map.pitch if pitch is None else pitch
     roll = slope_map.roll if roll is None else roll
-    v = _level_dirs(g, pitch, roll)
+    v, cs = _level_dirs(g, pitch, roll, with_cs=True)
     with np.errstate(invalid="ignore"):
         ok = np.isfinite(ranges) & (ranges >= 0.0)
         r = np.where(ok, ranges, np.nan)
         x, y = r * v[..., 0], r * v[..., 1]
-        dc = np.hypot(x, y)
+        dc = r * cs
         run = dc - slope_map.lambda1[None, :]
         slope = np.where(run > 0.0, np.tan(slope_map.theta)[None, :] * run, 0.0)
         kind = slope_map.kind[None, :]
@@ -660,7 +696,7 @@ def reconstruct(compact, grid, sensor_height: float):
         raise ValueError(f"compact must have shape (2, n_pan) = (2, {g[0]}), got {c.shape}")
     theta, lam = np.ascontiguousarray(c[0]), np.ascontiguousarray(c[1])
     ranges = np.asarray(_core._two_plane_ranges(*g, theta, lam, h))
-    tilts = np.linspace(g[1], g[2], g[3]) if g[3] > 1 else np.array([g[1]])
+    tilts = _tilts(g)
     with np.errstate(invalid="ignore"):
         r = np.where(np.isfinite(ranges), ranges, np.nan)
         dc = r * np.cos(tilts)[:, None]
@@ -679,7 +715,7 @@ def compact_error(bubble, slopes: SlopeMap, *, grid=None) -> dict:
     _check_slopes(slopes, g)
     _, _, dz_c = reconstruct(slopes.compact(), grid, slopes.sensor_height)
     em = elevation_map(ranges, slopes, grid=grid)
-    tilts = np.linspace(g[1], g[2], g[3]) if g[3] > 1 else np.array([g[1]])
+    tilts = _tilts(g)
     down = (tilts < 0.0)[:, None]
     meas = np.where(down, em.dz_measured, np.nan)
     out = elevation_error(dz_c, meas)

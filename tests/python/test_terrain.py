@@ -103,7 +103,11 @@ def test_cpp_matches_the_numpy_reference():
         np.testing.assert_allclose(a.rms, b.rms, atol=1e-9)
         np.testing.assert_allclose(a.tilt_theta, b.tilt_theta, atol=1e-9)
         np.testing.assert_array_equal(a.n_points, b.n_points)
+        c = T.slope_map(r, 0.5, n_threads=3, **kw)  # threads share pans: the same result
+        np.testing.assert_array_equal(a.theta, c.theta)
+        np.testing.assert_array_equal(a.tilt_theta, c.tilt_theta)
         ea, eb = T.elevation_map(r, a, grid=GRID), T.elevation_map_numpy(r, a, grid=GRID)
+        np.testing.assert_array_equal(ea.dz, T.elevation_map(r, a, grid=GRID, n_threads=2).dz)
         for name in ("dc_x", "dc_y", "dc", "dz", "dz_measured"):
             np.testing.assert_allclose(getattr(ea, name), getattr(eb, name), atol=1e-9)
 

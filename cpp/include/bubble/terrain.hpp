@@ -49,7 +49,12 @@ struct SlopeOptions {
     int reweight_passes = 2;
     // Per-tilt slopes (2.11) only for points at least this far beyond lambda1, m.
     double tilt_slope_min_run = 0.05;
+    // Threads sharing the pans (1: the calling thread only; results do not depend on it).
+    int n_threads = 1;
 };
+
+// Ranges of shape (n_tilt, n_pan); a Surface or a mapped array (no copy).
+using RangesRef = Eigen::Ref<const Surface>;
 
 struct SlopeMap {
     std::vector<SlopeKind> kind;  // per pan
@@ -66,7 +71,7 @@ struct SlopeMap {
 // options.min_points usable downward cells is kUnknown with NaN numbers.
 SlopeMap slope_map(const Bubble& bubble, double sensor_height, const SlopeOptions& options = {},
                    const Attitude& attitude = {});
-SlopeMap slope_map(const Surface& ranges, const BubbleGrid& grid, double sensor_height,
+SlopeMap slope_map(const RangesRef& ranges, const BubbleGrid& grid, double sensor_height,
                    const SlopeOptions& options = {}, const Attitude& attitude = {});
 
 // The local terrain map (2.22-2.26), each (n_tilt, n_pan). dc_x, dc_y: base displacement to the
@@ -79,9 +84,9 @@ struct ElevationMap {
 };
 
 ElevationMap elevation_map(const Bubble& bubble, const SlopeMap& slopes, double sensor_height,
-                           const Attitude& attitude = {});
-ElevationMap elevation_map(const Surface& ranges, const BubbleGrid& grid, const SlopeMap& slopes,
-                           double sensor_height, const Attitude& attitude = {});
+                           const Attitude& attitude = {}, int n_threads = 1);
+ElevationMap elevation_map(const RangesRef& ranges, const BubbleGrid& grid, const SlopeMap& slopes,
+                           double sensor_height, const Attitude& attitude = {}, int n_threads = 1);
 
 // Ranges a level sensor at height h would measure in the two-plane world of (theta, lambda1) per
 // pan (the compact form, 2 N1 numbers); +inf where a ray misses (incline steeper than the ray,
