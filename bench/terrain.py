@@ -122,5 +122,6 @@ if __name__ == "__main__":
     for k, c in r["cases"].items():
         print(
             f"{k}: numpy {c['numpy_ms']:.1f} ms, C++ {c['cpp_ms']:.2f} ms ({c['speedup']:.1f}x),"
-            f" {c['cpp_threads']} threads {c['cpp_threaded_ms']:.2f} ms ({c['speedup_threaded']:.1f}x)"
+            f" {c['cpp_threads']} threads {c['cpp_threaded_ms']:.2f} ms"
+            f" ({c['speedup_threaded']:.1f}x)"
         )
