@@ -10,6 +10,7 @@
 from bubble_explore.team.api import TeamResult, explore_team, resolve_world
 from bubble_explore.team.field import Field2D, open_field, planetary_field, webots_outdoor_field
 from bubble_explore.team.mapping import coverage_over_time, merge_maps, team_metrics
+from bubble_explore.team.real import ExplorerRobot, explore
 from bubble_explore.team.robot import RobotParams, StandInRobot
 from bubble_explore.team.simulation import Faults, simulate
 from bubble_explore.team.strategies import (
@@ -25,6 +26,7 @@ from bubble_explore.team.utility import PositionIndex, thesis_direct_utility, th
 __all__ = [
     "STRATEGIES",
     "CoverageStrategy",
+    "ExplorerRobot",
     "Faults",
     "Field2D",
     "IndependentStrategy",
@@ -35,6 +37,7 @@ __all__ = [
     "TeamResult",
     "ThesisStrategy",
     "coverage_over_time",
+    "explore",
     "explore_team",
     "make_strategy",
     "merge_maps",

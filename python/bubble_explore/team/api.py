@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 from bubble_explore.team.field import FIELDS, Field2D
@@ -64,14 +63,7 @@ def explore_team(
     params = params or default_params(w)
     if starts is None or len(starts) == 0:
         raise ValueError("starts must list one start pose per robot")
-    faults = copy.deepcopy(faults) if faults is not None else Faults()
-    rel = {r: t for r, t in faults.deaths.items() if isinstance(t, str)}
-    if rel:
-        base = simulate(w, starts, strategy, params, Faults(), seed=seed, max_time=max_time)
-        for r, t in rel.items():
-            if not t.endswith("%"):
-                raise ValueError(f"death time {t!r} must be seconds or a percentage like '30%'")
-            faults.deaths[r] = float(t[:-1]) / 100.0 * base.mission_time
+    faults = faults if faults is not None else Faults()
     run = simulate(w, starts, strategy, params, faults, seed=seed, max_time=max_time)
     robots = [rec.robot for rec in run.records]
     tau_p = params.tau_p

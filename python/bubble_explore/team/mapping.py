@@ -17,12 +17,15 @@ def _ring(node, cap):
     return np.minimum(np.asarray(node.descriptor, dtype=float), cap)
 
 
-def merge_maps(robots, tau_p: float = 8.0, descriptor_tol: float = 4.0, cap: float = 25.0):
+def merge_maps(
+    robots, tau_p: float = 8.0, descriptor_tol: float = 4.0, cap: float = 25.0, distance=None
+):
     """One topological map of the team; returns a networkx Graph.
 
     Node attributes: ``robot``, ``node``, ``pos`` (team frame estimate), ``true`` (simulator truth),
     ``place`` (shared by nodes recognised as the same place). Edge attribute ``kind``: ``move`` or
-    ``same_place`` (with ``descriptor_distance``: mean absolute difference of the range rings, m).
+    ``same_place`` (with ``descriptor_distance``: by default the mean absolute difference of the
+    range rings in m; ``distance(a, b)`` replaces it, e.g. ``topomap.descriptor_distance``).
     """
     g = nx.Graph()
     for r in robots:
@@ -41,7 +44,10 @@ def merge_maps(robots, tau_p: float = 8.0, descriptor_tol: float = 4.0, cap: flo
             a, b = keys[i], keys[j]
             if a[0] == b[0]:
                 continue
-            d = float(np.mean(np.abs(_ring(nodes[a], cap) - _ring(nodes[b], cap))))
+            if distance is not None:
+                d = float(distance(nodes[a].descriptor, nodes[b].descriptor))
+            else:
+                d = float(np.mean(np.abs(_ring(nodes[a], cap) - _ring(nodes[b], cap))))
             if d <= descriptor_tol:
                 g.add_edge(a, b, kind="same_place", descriptor_distance=d)
     same = nx.Graph()

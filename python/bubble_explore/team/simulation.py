@@ -95,6 +95,18 @@ def simulate(
     for r in faults.deaths:
         if not 0 <= int(r) < len(starts):
             raise ValueError(f"faults.deaths names robot {r}, but the team has {len(starts)}")
+    rel = {r: t for r, t in faults.deaths.items() if isinstance(t, str)}
+    if rel:  # deaths at a fraction of the fault-free mission: run that first (same seed)
+        for t in rel.values():
+            if not t.endswith("%"):
+                raise ValueError(f"death time {t!r} must be seconds or a percentage like '30%'")
+        base = simulate(world, starts, strategy, params, Faults(), seed, max_time, robot_factory)
+        deaths = dict(faults.deaths)
+        for r, t in rel.items():
+            deaths[r] = float(t[:-1]) / 100.0 * base.mission_time
+        faults = Faults(
+            faults.loss, faults.delay, faults.base_delay, deaths, faults.silence, faults.piggyback
+        )
     ss = np.random.default_rng(seed).bit_generator.seed_seq
     child = ss.spawn(len(starts) + 1)
     msg_rng = np.random.default_rng(child[-1])

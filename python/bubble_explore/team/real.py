@@ -1,0 +1,278 @@
+"""Team runs with the single-robot ``Explorer`` on the full simulator (``bubble_explore.sim``).
+
+``ExplorerRobot`` gives an :class:`bubble_explore.explorer.Explorer` and its backend (simulated 3D
+laser or Hokuyo, slip and encoder noise, pose correction) the three calls the event-driven team
+simulation makes: ``sense()``, ``decide(scorer)``, ``travel(move)``. The strategy reaches the
+explorer through its ``utility`` hook: before each decision the robot scores the unexplored
+candidates of every node on its depth-first stack in one batch (so a strategy can compare them),
+marks the ones the strategy rules out as pruned, and the hook returns the scores.
+
+``explore`` is what ``bubble_explore.explore(world, starts, robots=N)`` hands over to.
+
+Approximations (documented): the backend drives a move when it is decided (its duration is then
+known and the robot is ready after it plus ``scan_time``); a robot that dies during a move is
+left where the move ends, without sensing there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bubble_explore.team.robot import Move
+
+
+@dataclass
+class _Node:
+    id: int
+    est: np.ndarray
+    true: np.ndarray
+    descriptor: np.ndarray
+
+
+class ExplorerRobot:
+    """One Explorer + backend, driven by the team simulation."""
+
+    def __init__(self, rid, world, start, config, seed: int, scan_time: float = 10.0):
+        from bubble_explore.explorer import (
+            Explorer,
+            default_directions,
+            default_pose_corrector,
+            make_backend,
+        )
+
+        self.id = int(rid)
+        self.world = world
+        self.config = config
+        self.seed = int(seed)
+        self.scan_time = float(scan_time)
+        start = np.asarray(start, dtype=float).reshape(-1)
+        if start.size == 2:
+            start = np.append(start, 0.0)
+        self.backend = make_backend(world, start, config, self.seed)
+        corrector = None
+        if config.explorer.pose_correction == "align":
+            try:
+                corrector = default_pose_corrector()
+            except ImportError:
+                corrector = None
+        self.ex = Explorer(
+            config,
+            start,
+            directions=default_directions(config),
+            corrector=corrector,
+            utility=self._utility,
+            robot_id=self.id,
+        )
+        self._scores: dict = {}
+        self._motion = None
+        self.est = start[:2].copy()
+        self.true = start[:2].copy()
+        self.path_true = [self.true.copy()]
+        self.path_est = [self.est.copy()]
+        self.coverage_polys = []
+        self.coverage_polys_est = []
+        self.distance = 0.0
+        self.moves = 0
+        self.finished = False
+
+    # what the team simulation reads
+    @property
+    def nodes(self):
+        out = []
+        for p in self.ex.map.places():
+            tp = p.true_pose if p.true_pose is not None else p.pose
+            out.append(_Node(p.id, np.asarray(p.pose[:2]), np.asarray(tp[:2]), p.descriptor))
+        return out
+
+    @property
+    def edges(self):
+        return [(min(a, b), max(a, b)) for a, b in self.ex.map.graph.edges]
+
+    def _utility(self, explorer, i, cand):
+        return self._scores.get((i, id(cand)), -math.inf)
+
+    def sense(self) -> int:
+        from shapely.geometry import Polygon
+
+        n_before = len(self.ex.map)
+        if self.ex.current is None:
+            self.backend.reseed(self.seed, 0, 1)
+            node = self.ex.start(self.backend.sense())
+        else:
+            self.backend.reseed(self.seed, self.ex.moves + 1, 1)
+            node = self.ex.on_arrival(self.backend.sense(), self._motion)
+        self.est = np.asarray(self.ex.pose[:2], dtype=float).copy()
+        log = self.ex.log[-1]
+        tp = log["true_pose"] if log["true_pose"] is not None else log["pose"]
+        self.true = np.asarray(tp[:2], dtype=float)
+        self.path_true.append(self.true.copy())
+        self.path_est.append(self.est.copy())
+        poly_t = poly_e = Polygon()
+        if len(self.ex.map) > n_before:
+            p = self.ex.map.place(node)
+            if p.footprint is not None and len(p.footprint) >= 3:
+                fp = np.asarray(p.footprint, dtype=float)
+                poly_e = Polygon(fp).buffer(0)
+                if p.true_pose is not None:
+                    rel = fp - p.pose[:2]
+                    da = p.true_pose[2] - p.pose[2]
+                    c, s = math.cos(da), math.sin(da)
+                    fp = rel @ np.array([[c, s], [-s, c]]) + np.asarray(p.true_pose[:2])
+                poly_t = Polygon(fp).buffer(0)
+        self.coverage_polys.append(poly_t)
+        self.coverage_polys_est.append(poly_e)
+        return node
+
+    def _score_stack(self, scorer):
+        from bubble_explore.topomap import Status
+
+        ex = self.config.explorer
+        self._scores = {}
+        nodes = list(dict.fromkeys([self.ex.current] + list(self.ex.stack)))
+        for i in nodes:
+            self.ex.map.prune(i, ex.step_m, ex.margin_m)
+            p = self.ex.map.place(i)
+            ks = list(p.unexplored())
+            if not ks:
+                continue
+            cands = [p.candidates[k] for k in ks]
+            d = np.array([min(ex.step_m, max(c.free_range - ex.margin_m, 0.0)) for c in cands])
+            h = np.array([c.heading for c in cands])
+            origin = np.asarray(p.pose[:2], dtype=float)
+            targets = origin + d[:, None] * np.column_stack([np.cos(h), np.sin(h)])
+            base = np.array([max(c.utility, 1e-12) for c in cands])
+            s = np.asarray(scorer(origin, targets, base), dtype=float)
+            for c, v in zip(cands, s):
+                if not np.isfinite(v):
+                    c.status = Status.PRUNED  # ruled out by the team (covered by others)
+                else:
+                    self._scores[(i, id(c))] = float(v)
+
+    def decide(self, scorer):
+        from bubble_explore.topomap import wrap_angle
+
+        if self.finished:
+            return None
+        self._score_stack(scorer)
+        act = self.ex.decide()
+        if act is None:
+            self.finished = True
+            return None
+        self.backend.reseed(self.seed, self.ex.moves + 1, 0)
+        motion = self.backend.drive(wrap_angle(act.heading - self.ex.pose[2]), act.distance)
+        self._motion = motion
+        dist = float(motion.odometry[1])
+        self.distance += dist
+        target = self.est + act.distance * np.array([math.cos(act.heading), math.sin(act.heading)])
+        kind = "explore" if act.kind == "explore" else "back"
+        return Move(
+            kind,
+            act.from_node,
+            act.candidate,
+            target,
+            act.target,
+            dist,
+            float(motion.time_s) + self.scan_time,
+        )
+
+    def travel(self, move, fraction: float = 1.0):
+        self.moves += 1
+
+
+def free_area(world):
+    """Where the robots may go less the obstacles' footprints (shapely)."""
+    import shapely
+
+    fa = getattr(world, "free_area", None)
+    if fa is not None:
+        return fa
+    region = world.region
+    obs = [o.footprint for o in getattr(world, "obstacles", []) if o.footprint is not None]
+    return region.difference(shapely.union_all(obs)) if obs else region
+
+
+def explore(
+    world,
+    starts=((0.0, 0.0, 0.0),),
+    robots: int | None = None,
+    seed: int = 0,
+    config=None,
+    out=None,
+    progress=None,
+    strategy="coverage",
+    faults=None,
+    scan_time: float = 10.0,
+):
+    """Multi-robot exploration with the real explorer and simulator; ``ExploreResult``-like.
+
+    ``starts``: one (x, y[, alpha]) per robot (``robots`` more than given: the world's suggested
+    starts, then 3 m apart beside the first). Returns a ``TeamResult`` (paths, estimated paths,
+    merged map, metrics with ``coverage_m2``, ``true_coverage_m2``, ``time_s``, ``places``, ...).
+    """
+    from pathlib import Path
+
+    from bubble_explore.config import ExploreConfig
+    from bubble_explore.explorer import check_start
+    from bubble_explore.explorer import resolve_world as ex_resolve
+    from bubble_explore.team.api import TeamResult
+    from bubble_explore.team.mapping import merge_maps, team_metrics
+    from bubble_explore.team.robot import RobotParams
+    from bubble_explore.team.simulation import simulate
+    from bubble_explore.topomap import descriptor_distance
+
+    config = config or ExploreConfig()
+    w = ex_resolve(world, config, seed)
+    starts = [list(s) for s in (np.atleast_2d(np.asarray(starts, dtype=float)))]
+    robots = len(starts) if robots is None else int(robots)
+    if robots < 1:
+        raise ValueError(f"robots: expected >= 1, got {robots}")
+    pool = list(getattr(w, "starts", []) or [])
+    while len(starts) < robots:
+        extra = pool[len(starts)] if len(starts) < len(pool) else None
+        if extra is None:
+            b = starts[0]
+            k = len(starts)
+            extra = (b[0] + 3.0 * k, b[1], b[2] if len(b) > 2 else 0.0)
+        starts.append(list(extra))
+    starts = [check_start(w, s) for s in starts[:robots]]
+    w.free_area = free_area(w) if not hasattr(w, "free_area") else w.free_area
+    # The team's coverage disks: one move's length around every place heard of.
+    params = RobotParams(scan_time=scan_time, coverage_radius=float(config.explorer.step_m))
+    seeds = [int(seed) * 1000 + i for i in range(robots)]
+
+    def factory(i, s, _sd):
+        return ExplorerRobot(i, w, s, config, seeds[i], scan_time=scan_time)
+
+    run = simulate(w, starts, strategy, params, faults, seed=seed, robot_factory=factory)
+    bots = [rec.robot for rec in run.records]
+    metrics = team_metrics(run)
+    metrics.update(
+        coverage_m2=metrics["area_m2"],
+        time_s=metrics["mission_time_s"],
+        places=int(sum(len(b.ex.map) for b in bots)),
+        path_length_m=float(sum(b.distance for b in bots)),
+    )
+    res = TeamResult(
+        paths=[np.array(b.path_true) for b in bots],
+        paths_est=[np.array(b.path_est) for b in bots],
+        graph=merge_maps(
+            bots,
+            tau_p=config.map.tau_p_m,
+            descriptor_tol=config.map.descriptor_threshold,
+            distance=descriptor_distance,
+        ),
+        metrics=metrics,
+        run=run,
+    )
+    if out is not None:
+        import json
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        for b in bots:
+            b.ex.map.save(out / f"robot_{b.id}")
+    return res
