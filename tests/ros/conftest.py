@@ -163,3 +163,61 @@ def wait_for(pred, timeout=5.0, step=0.02):
             return True
         time.sleep(step)
     return bool(pred())
+
+
+class Topic:
+    """Keeps the latest message (and a count) of a topic."""
+
+    def __init__(self, rospy, name, msg_type):
+        import threading
+
+        self.msg = None
+        self.count = 0
+        self.all = []
+        self._lock = threading.Lock()
+        self.sub = rospy.Subscriber(name, msg_type, self._cb, queue_size=50)
+
+    def _cb(self, msg):
+        with self._lock:
+            self.msg = msg
+            self.count += 1
+            self.all.append(msg)
+
+    def close(self):
+        self.sub.unregister()
+
+
+def explore_config(max_moves: int):
+    """The explorer's config as sim.launch gives it (config/explore.yaml), capped in moves."""
+    from bubble_explore.config import load_config
+
+    cfg = load_config(DRIVER / "config" / "explore.yaml")
+    cfg.explorer.max_moves = max_moves
+    return cfg
+
+
+def pure_python_run(world_name: str, start, max_moves: int, seed: int = 0):
+    """The same exploration without ROS: bubble_explore.explore with the simulator's Hokuyo
+    (noise off, as the emulator serves it by default)."""
+    from bubble_explore import sim
+    from bubble_explore.explorer import SimBackend, explore
+
+    cfg = explore_config(max_moves)
+    world = sim.GENERATORS[world_name](seed=seed)
+
+    def backend(w, s, c, sd):
+        b = SimBackend(w, s, c, sd, hokuyo=True)
+        b.sensor.noise = False
+        return b
+
+    return explore(world, starts=[start], seed=seed, config=cfg, backend_factory=backend)
+
+
+def same_structure(tmap, ref, tol: float = 0.35):
+    """Graphs equal in structure: the same places (in order, within ``tol`` metres) and edges."""
+    g, h = tmap.graph, ref.graph
+    assert g.number_of_nodes() == h.number_of_nodes(), (g.number_of_nodes(), h.number_of_nodes())
+    assert {tuple(sorted(e)) for e in g.edges} == {tuple(sorted(e)) for e in h.edges}
+    for n in h.nodes:
+        a, b = tmap.place(n).c, ref.place(n).c
+        assert abs(a[0] - b[0]) < tol and abs(a[1] - b[1]) < tol, (n, a, b)

@@ -739,18 +739,23 @@ def start_robots(
     hokuyo_port: int = 10002,
     port_stride: int = 10,
     seed: int = 0,
+    poses=None,
     **kwargs,
 ) -> list[RobotEmulator]:
     """Start ``n`` robot emulators in one world. Robot i listens on ``jaguar_port + i *
     port_stride`` and ``hokuyo_port + i * port_stride`` (port 0: any free port). Start poses are
-    the world's ``starts``, then further along y from the first."""
+    ``poses``, else the world's ``starts``, then further along y from the first."""
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"n must be a positive int, got {n!r}")
     if isinstance(world, str):
         world = make_world(world, seed=seed)
+    if poses is not None and len(poses) < n:
+        raise ValueError(f"poses must give {n} start poses, got {len(poses)}")
     robots = []
     for i in range(n):
-        if i < len(world.starts):
+        if poses is not None:
+            pose = tuple(float(v) for v in poses[i])
+        elif i < len(world.starts):
             pose = world.starts[i]
         else:
             x, y, a = world.starts[0]

@@ -77,7 +77,7 @@ class Stopped(Exception):
 class TurnScanBackend:
     """An explorer backend on a base driven by velocity commands (see the module docstring).
 
-    ``odom() -> (x, y, theta)`` latest odometry or None; ``scan(after) -> Scan | None`` the newest
+    ``odom() -> (x, y, theta[, stamp])`` latest odometry (stamp: host clock time) or None; ``scan(after) -> Scan | None`` the newest
     scan that arrived after host time ``after`` (None if none yet); ``command(v, w)`` sends a
     velocity. ``paused`` / ``stopped`` are events a caller sets.
     """
@@ -100,6 +100,7 @@ class TurnScanBackend:
         linear_decel: float = 4.0,
         settle: float = 0.1,
         n_pan: int = 1024,
+        odom_timeout: float = 0.5,
         clock: Callable[[], float] = time.monotonic,
     ):
         self.odom, self.scan, self.command = odom, scan, command
@@ -117,6 +118,8 @@ class TurnScanBackend:
         self.stopped = threading.Event()
         self.last_scan: Scan | None = None
         self._ref_heading: float | None = None
+        self._waited = 0.0
+        self.odom_timeout = float(odom_timeout)
         self.moves = 0
 
     # explorer Backend protocol
@@ -142,17 +145,29 @@ class TurnScanBackend:
                 raise Stopped()
         time.sleep(self.period)
 
-    def _pose(self, timeout: float = 10.0) -> np.ndarray:
+    def _now(self) -> float:
+        """The clock less the time spent waiting for a lost link: move timeouts use it."""
+        return self.clock() - self._waited
+
+    def _pose(self, timeout: float = 60.0) -> np.ndarray:
+        """The latest odometry pose. Odometry older than ``odom_timeout`` (a lost link) holds the
+        base stopped and waits, up to ``timeout`` seconds, without counting against moves."""
         t0 = self.clock()
+        waiting = False
         while True:
             p = self.odom()
-            if p is not None:
-                return np.asarray(p, dtype=float)
-            if self.clock() - t0 > timeout:
+            now = self.clock()
+            if p is not None and (len(p) < 4 or now - p[3] < self.odom_timeout):
+                if waiting:
+                    self._waited += now - t0
+                return np.asarray(p[:3], dtype=float)
+            if now - t0 > timeout:
                 raise TimeoutError("no odometry")
+            waiting = True
+            self.command(0.0, 0.0)
             self._tick()
 
-    def _next_scan(self, timeout: float = 10.0) -> Scan:
+    def _next_scan(self, timeout: float = 60.0) -> Scan:
         after = self.clock()
         while True:
             s = self.scan(after)
@@ -174,11 +189,11 @@ class TurnScanBackend:
         """Turn in place to odometry heading ``target``; returns the heading reached."""
         th = self._pose()[2]
         timeout = timeout or 4.0 + 3.0 * abs(wrap(target - th)) / self.max_angular
-        t0 = self.clock()
+        t0 = self._now()
         while True:
             th = self._pose()[2]
             err = wrap(target - th)
-            if abs(err) < self.angle_tolerance or self.clock() - t0 > timeout:
+            if abs(err) < self.angle_tolerance or self._now() - t0 > timeout:
                 break
             # Constant-deceleration profile with a floor, capped at the limit.
             w = math.copysign(
@@ -206,7 +221,7 @@ class TurnScanBackend:
         heading = p0[2]
         sign = 1.0 if distance >= 0 else -1.0
         goal = abs(distance)
-        t0 = self.clock()
+        t0 = self._now()
         timeout = 5.0 + 3.0 * goal / self.max_linear
         last_progress, last_d = t0, 0.0
         ok, reason = True, ""
@@ -216,7 +231,7 @@ class TurnScanBackend:
             left = goal - d
             if left < self.distance_tolerance:
                 break
-            now = self.clock()
+            now = self._now()
             if d > last_d + 0.02:
                 last_progress, last_d = now, d
             if now - last_progress > 1.5:
@@ -295,7 +310,7 @@ def backend_from_clients(jaguar, hokuyo, **kwargs) -> TurnScanBackend:
         if not jaguar.connected or jaguar.encoders is None:
             return None
         o = jaguar.odom
-        return (o.x, o.y, o.theta)
+        return (o.x, o.y, o.theta, jaguar.last_rx)
 
     def scan(after):
         s = latest["scan"]

@@ -1,0 +1,6 @@
+<!-- Record what `bubble-explore replay BAG` needs (and what rviz shows) with Debian's rosbag. -->
+<launch>
+  <arg name="bag"/>
+  <node pkg="rosbag" type="record" name="record" output="screen"
+        args="-O $(arg bag) -e '.*/(odom|scan|cmd_vel|explorer/(bubble|decision|state|graph))' /team/positions /tf /tf_static"/>
+</launch>
