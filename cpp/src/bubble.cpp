@@ -122,7 +122,8 @@ class CellIndexer {
         const double fu = u - ju;
 
         const double ax = std::abs(x), ay = std::abs(y);
-        double a = atan_unit(std::min(ax, ay) / std::max(std::max(ax, ay), kTiny));
+        const double pmx = std::max(ax, ay);
+        double a = atan_unit(std::min(ax, ay) / std::max(pmx, kTiny));
         a = select_gt(ay, ax, 0.5 * M_PI - a, a);
         a = select_gt(0.0, x, M_PI - a, a);
         a = select_gt(0.0, y, kTwoPi - a, a);
@@ -134,7 +135,8 @@ class CellIndexer {
         const int inside = static_cast<int>(u >= 0.0) & static_cast<int>(ju < rows);
         const int ambiguous =
             static_cast<int>(fu < tilt_slack_) | static_cast<int>(fu > 1.0 - tilt_slack_) |
-            static_cast<int>(fv < pan_slack_) | static_cast<int>(fv > 1.0 - pan_slack_);
+            static_cast<int>(fv < pan_slack_) | static_cast<int>(fv > 1.0 - pan_slack_) |
+            static_cast<int>(pmx < kTiny);  // (near-)vertical: pan from std::atan2's signed zeros
         const int k = kv - n_pan_ * static_cast<int>(kv >= n_pan_);
         const int cell = ju * n_pan_ + k;
         // inside & !ambiguous -> cell; ambiguous -> kAmbiguous; else kOutside.
@@ -182,7 +184,8 @@ class CellIndexer {
                                                             const double* z, const double* r2,
                                                             int m, double max_r2,
                                                             int* cells) const {
-        const __m256d sign = _mm256_set1_pd(-0.0), tiny = _mm256_set1_pd(1e-300);
+        const __m256d sign = _mm256_set1_pd(-0.0);
+        const __m256d tiny = _mm256_set1_pd(std::numeric_limits<double>::min());
         const __m256d half_pi = _mm256_set1_pd(0.5 * M_PI), pi = _mm256_set1_pd(M_PI);
         const __m256d two_pi = _mm256_set1_pd(kTwoPi), zero = _mm256_setzero_pd();
         const __m256d half = _mm256_set1_pd(0.5), one = _mm256_set1_pd(1.0);
@@ -208,8 +211,8 @@ class CellIndexer {
             const __m256d fu = _mm256_sub_pd(u, ju);
 
             const __m256d ax = _mm256_andnot_pd(sign, X), ay = _mm256_andnot_pd(sign, Y);
-            __m256d a = atan_unit4(
-                _mm256_div_pd(_mm256_min_pd(ax, ay), _mm256_max_pd(_mm256_max_pd(ax, ay), tiny)));
+            const __m256d pmx = _mm256_max_pd(ax, ay);
+            __m256d a = atan_unit4(_mm256_div_pd(_mm256_min_pd(ax, ay), _mm256_max_pd(pmx, tiny)));
             a = _mm256_blendv_pd(a, _mm256_sub_pd(half_pi, a), _mm256_cmp_pd(ay, ax, _CMP_GT_OQ));
             a = _mm256_blendv_pd(a, _mm256_sub_pd(pi, a), _mm256_cmp_pd(X, zero, _CMP_LT_OQ));
             a = _mm256_blendv_pd(a, _mm256_sub_pd(two_pi, a), _mm256_cmp_pd(Y, zero, _CMP_LT_OQ));
@@ -223,11 +226,12 @@ class CellIndexer {
                                             _mm256_cmp_pd(ju, rows, _CMP_LT_OQ)),
                               _mm256_and_pd(_mm256_cmp_pd(R2, mr2, _CMP_LE_OQ),
                                             _mm256_cmp_pd(R2, zero, _CMP_GT_OQ)));
-            const __m256d amb =
+            __m256d amb =
                 _mm256_or_pd(_mm256_or_pd(_mm256_cmp_pd(fu, ts, _CMP_LT_OQ),
                                           _mm256_cmp_pd(fu, _mm256_sub_pd(one, ts), _CMP_GT_OQ)),
                              _mm256_or_pd(_mm256_cmp_pd(fv, ps, _CMP_LT_OQ),
                                           _mm256_cmp_pd(fv, _mm256_sub_pd(one, ps), _CMP_GT_OQ)));
+            amb = _mm256_or_pd(amb, _mm256_cmp_pd(pmx, tiny, _CMP_LT_OQ));
             // Ambiguous only matters for points that may count (r2 in range).
             const __m256d in_range = _mm256_and_pd(_mm256_cmp_pd(R2, mr2, _CMP_LE_OQ),
                                                    _mm256_cmp_pd(R2, zero, _CMP_GT_OQ));

@@ -452,7 +452,8 @@ class Bubble:
     def save_pcd(self, path) -> None:
         """Write a binary PCD file through PCL: an organized cloud (width n_pan, height n_tilt)
         with x y z (float32, NaN for unknown/open cells), ``range`` (float64, NaN and +inf kept)
-        and one float64 field per channel; the pose goes in VIEWPOINT. Channel names must be
+        and one float64 field per channel; the pose goes in VIEWPOINT (PCL writes it with 6
+        significant digits, so the pose comes back to about 1e-5). Channel names must be
         letters, digits and ``_``."""
         self._b.save_pcd(os.fspath(path))
 
