@@ -195,6 +195,7 @@ class ElevationMap:
     dc: np.ndarray
     dz: np.ndarray
     dz_measured: np.ndarray
+    sensor_height: float = math.nan
 
 
 @dataclass
@@ -359,7 +360,7 @@ def elevation_map(
         roll,
         _check_threads(n_threads),
     )
-    return ElevationMap(**{k: np.asarray(v) for k, v in r.items()})
+    return ElevationMap(**{k: np.asarray(v) for k, v in r.items()}, sensor_height=h)
 
 
 # --------------------------------------------------------------------------------------------
@@ -588,7 +589,9 @@ def elevation_map_numpy(
         kind = slope_map.kind[None, :]
         dz = np.where(kind == UNKNOWN, np.nan, np.where(kind == FLAT, 0.0, slope))
         dz = np.where(ok, dz, np.nan)
-    return ElevationMap(dc_x=x, dc_y=y, dc=dc, dz=dz, dz_measured=h + r * v[..., 2])
+    return ElevationMap(
+        dc_x=x, dc_y=y, dc=dc, dz=dz, dz_measured=h + r * v[..., 2], sensor_height=h
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -813,3 +816,77 @@ def two_plane_truth(grid, theta: float, lambda1: float, kind: str = "ramp", faci
         th = np.where(ahead, sgn * np.arctan(math.tan(theta) * c), 0.0)
         lam = np.where(ahead, lambda1 / c, np.inf)
     return th, lam
+
+
+# --------------------------------------------------------------------------------------------
+# Terrain profile from the bubble's own points (the full-resolution local terrain map)
+# --------------------------------------------------------------------------------------------
+
+
+def profile_heights(
+    elevation: ElevationMap,
+    d_query,
+    *,
+    pan_half: int = 4,
+    window: float = 0.05,
+    obstacle_slope: float = math.radians(60.0),
+    obstacle_rise: float = 0.05,
+):
+    """Relative elevation along each pan at horizontal distances ``d_query`` (one column per
+    pan), from the bubble's own levelled points.
+
+    Points that rise from the last ground point of their pan by more than ``obstacle_rise`` m at
+    a gradient steeper than ``obstacle_slope`` (walls, rocks) are not terrain and are dropped.
+    Range noise moves a point along its ray, so the rest are denoised along their rays: each
+    range is replaced by the mean range of the terrain cells of the same tilt within
+    ``pan_half`` pans (periodic) whose ranges are within ``window`` m of it. The heights are
+    then interpolated linearly in distance along each pan, starting from the base plane (0 at
+    d = 0). NaN where a pan has no points or beyond its farthest point."""
+    dc, dz_m = elevation.dc, elevation.dz_measured
+    h = float(elevation.sensor_height)
+    if not math.isfinite(h):
+        raise ValueError("elevation has no sensor_height; make it with elevation_map()")
+    n_tilt, n_pan = dc.shape
+    d_query = np.asarray(d_query, dtype=float)
+    if d_query.ndim != 2 or d_query.shape[1] != n_pan:
+        raise ValueError(f"d_query must have shape (M, n_pan={n_pan}), got {d_query.shape}")
+    ok = np.isfinite(dc) & np.isfinite(dz_m)
+    # Obstacles, pan by pan in order of distance: a steep rise above the last ground point.
+    order = np.argsort(np.where(ok, dc, np.inf).T, axis=1, kind="stable")
+    d = np.take_along_axis(np.where(ok, dc, np.nan).T, order, axis=1)
+    z = np.take_along_axis(np.where(ok, dz_m, np.nan).T, order, axis=1)
+    dg, zg = np.zeros(n_pan), np.zeros(n_pan)
+    g = math.tan(obstacle_slope)
+    bad_sorted = np.zeros(d.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for i in range(d.shape[1]):
+            bad = (z[:, i] - zg > obstacle_rise) & (z[:, i] - zg > g * (d[:, i] - dg))
+            good = np.isfinite(z[:, i]) & ~bad
+            dg, zg = np.where(good, d[:, i], dg), np.where(good, z[:, i], zg)
+            bad_sorted[:, i] = bad
+    bad_grid = np.zeros((n_pan, n_tilt), dtype=bool)
+    np.put_along_axis(bad_grid, order, bad_sorted, axis=1)
+    ok &= ~bad_grid.T
+    # Denoise along the rays: mean range over neighbouring pans of the same tilt.
+    rho = np.where(ok, np.sqrt(dc**2 + (dz_m - h) ** 2), np.nan)
+    total, count = np.zeros_like(rho), np.zeros_like(rho)
+    for dk in range(-pan_half, pan_half + 1):
+        rn = np.roll(rho, -dk, axis=1)
+        with np.errstate(invalid="ignore"):
+            use = np.isfinite(rn) & (np.abs(rn - rho) <= window)
+        total += np.where(use, rn, 0.0)
+        count += use
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(count > 0, total / count / rho, np.nan)
+    d0 = np.where(ok, dc * scale, np.nan)
+    zs = np.where(ok, h + (dz_m - h) * scale, np.nan)
+    out = np.full(d_query.shape, np.nan)
+    for k in range(n_pan):
+        m = np.isfinite(d0[:, k]) & np.isfinite(zs[:, k])
+        if not m.any():
+            continue
+        o = np.argsort(d0[m, k], kind="stable")
+        dk = np.concatenate([[0.0], d0[m, k][o]])
+        zk = np.concatenate([[0.0], zs[m, k][o]])
+        out[:, k] = np.interp(d_query[:, k], dk, zk, right=np.nan)
+    return out

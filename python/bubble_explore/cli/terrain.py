@@ -251,19 +251,42 @@ def _truth_cells(world, laser, pose):
     return d, p[..., 2] - z0, ground, t
 
 
-def _profile_dz(d_eval, em, grid_eval_pan):
-    """Linear interpolation of each pan's measured heights in distance, at d_eval (same pans)."""
-    out = np.full(d_eval.shape, np.nan)
-    for k in range(d_eval.shape[1]):
-        d, z = em.dc[:, k], em.dz_measured[:, k]
-        ok = np.isfinite(d) & np.isfinite(z)
-        if ok.sum() < 2:
-            continue
-        o = np.argsort(d[ok])
-        dk, zk = d[ok][o], z[ok][o]
-        # The ground under the robot is the base plane (delta z = 0 at d = 0).
-        dk, zk = np.concatenate([[0.0], dk]), np.concatenate([[0.0], zk])
-        out[:, k] = np.interp(d_eval[:, k], dk, zk)
+ESTIMATORS = ("two_plane", "profile", "two_plane_unlevelled", "profile_unlevelled")
+
+
+def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01) -> dict:
+    """Every estimator's local terrain map at ``pose`` from a ``laser`` scan: the two-plane
+    slope map (2.23-2.26, the compact 2 N1 form) and the bubble's own levelled profile, each
+    with and without levelling by the robot's attitude. Each is evaluated at the scan's own
+    true ground points (``errors``, as the thesis) and at the true ground points ``truth`` of a
+    fine bubble from the same pose (``errors_fine``, from :func:`_truth_cells`)."""
+    from bubble_explore import terrain as T
+
+    own = _truth_cells(world, laser, pose)
+    t = own[3]
+    pitch, roll = _attitude(t)
+    h = laser.mast_height * t[2, 2]  # sensor height above the base's ground point, levelled
+    r = laser.scan_ranges(world, pose)
+    out = dict(ranges=r, maps={}, errors={}, errors_fine={})
+    for key, (_, dz_true, ground, _) in (("errors", own), ("errors_fine", truth)):
+        out["dz_true" if key == "errors" else "dz_true_fine"] = np.where(ground, dz_true, np.nan)
+    for lev in (True, False):
+        att = dict(pitch=pitch, roll=roll) if lev else {}
+        sm = T.slope_map(r, h, grid=laser.grid, range_noise=max(noise, 1e-3), **att)
+        em = T.elevation_map(r, sm, grid=laser.grid)
+        suffix = "" if lev else "_unlevelled"
+        for key, (d_true, _, _, _) in (("errors", own), ("errors_fine", truth)):
+            dz_star = out["dz_true" if key == "errors" else "dz_true_fine"]
+            lam = np.where(np.isfinite(sm.lambda1), sm.lambda1, np.inf)[None, :]
+            with np.errstate(invalid="ignore"):
+                run = d_true - lam
+                dz_m = np.where(run > 0, np.tan(sm.theta)[None, :] * run, 0.0)
+            dz_m = np.where(sm.kind[None, :] == T.UNKNOWN, np.nan, dz_m)
+            dz_p = T.profile_heights(em, d_true)
+            for name, dz in (("two_plane", dz_m), ("profile", dz_p)):
+                out[key][name + suffix] = T.elevation_error(dz, dz_star, z_floor=z_floor)
+                if key == "errors":
+                    out["maps"][name + suffix] = dz
     return out
 
 
@@ -277,62 +300,27 @@ def table_2_3(
     world_name: str = "dome",
 ) -> dict:
     """E_dz of the local terrain map on ``n_locations`` seeded poses of the dome (or the DEM) for
-    each tilt step. Each estimate is evaluated on the same fine set: the true ground points of a
-    noise-free 0.5 deg bubble from the same pose."""
+    each tilt step. Every estimate is evaluated on the same fine set: the true ground points of
+    a noise-free 0.5 deg bubble from the same pose."""
     from bubble_explore import sim
-    from bubble_explore import terrain as T
 
-    world = sim.dome(seed=seed) if world_name == "dome" else sim.dem("jacksboro")
-    poses = dome_locations(world, n_locations, seed, radius=14.0 if world_name == "dome" else 15.0)
+    world, poses = _world_and_poses(world_name, n_locations, seed)
     fine = sim.Laser3D(_grid(0.5), max_range=40.0, mast_height=mast_height)
-    per = {
-        s: dict(
-            model=[], profile=[], model_abs=[], profile_abs=[], unlevelled=[], unlevelled_abs=[]
-        )
-        for s in steps
-    }
     truths = [_truth_cells(world, fine, p) for p in poses]
+    rows = []
     for step in steps:
         laser = sim.Laser3D(
             _grid(step), max_range=40.0, noise_std=noise, seed=seed + 1, mast_height=mast_height
         )
-        for p, (d_true, dz_true, ground, t) in zip(poses, truths):
-            pitch, roll = _attitude(t)
-            h = mast_height * t[2, 2]  # sensor height above the base's ground point, levelled
-            r = laser.scan_ranges(world, p)
-            truth = np.where(ground, dz_true, np.nan)
-            for lev in (True, False):
-                att = dict(pitch=pitch, roll=roll) if lev else {}
-                sm = T.slope_map(r, h, grid=laser.grid, range_noise=max(noise, 1e-3), **att)
-                # Model terrain map (2.23-2.26) evaluated at the fine set's distances.
-                lam = np.where(np.isfinite(sm.lambda1), sm.lambda1, np.inf)[None, :]
-                with np.errstate(invalid="ignore"):
-                    run = d_true - lam
-                    dz_m = np.where(run > 0, np.tan(sm.theta)[None, :] * run, 0.0)
-                dz_m = np.where(sm.kind[None, :] == T.UNKNOWN, np.nan, dz_m)
-                e = T.elevation_error(dz_m, truth, z_floor=z_floor)
-                if lev:
-                    per[step]["model"].append(e["e_dz"])
-                    per[step]["model_abs"].append(e["abs_mean"])
-                    em = T.elevation_map(r, sm, grid=laser.grid)
-                    ep = T.elevation_error(_profile_dz(d_true, em, None), truth, z_floor=z_floor)
-                    per[step]["profile"].append(ep["e_dz"])
-                    per[step]["profile_abs"].append(ep["abs_mean"])
-                else:
-                    per[step]["unlevelled"].append(e["e_dz"])
-                    per[step]["unlevelled_abs"].append(e["abs_mean"])
-    rows = []
-    for step in steps:
-        v = per[step]
-        rows.append(
-            dict(
-                tilt_step_deg=step,
-                thesis_e_dz=THESIS_TABLE_2_3.get(step, math.nan) / 100,
-                **{f"{k}_mean": float(np.nanmean(x)) for k, x in v.items()},
-                model_per_location=[float(x) for x in v["model"]],
-                profile_per_location=[float(x) for x in v["profile"]],
-            )
-        )
+        res = [location_maps(world, p, laser, tr, noise, z_floor) for p, tr in zip(poses, truths)]
+        row = dict(tilt_step_deg=step, thesis_e_dz=THESIS_TABLE_2_3.get(step, math.nan) / 100)
+        for where in ("errors", "errors_fine"):
+            tag = "" if where == "errors" else "fine_"
+            for est in ESTIMATORS:
+                for key in ("e_dz", "e_dz_ratio", "abs_mean"):
+                    row[f"{tag}{est}_{key}"] = float(np.nanmean([x[where][est][key] for x in res]))
+                row[f"{tag}{est}_per_location"] = [float(x[where][est]["e_dz"]) for x in res]
+        rows.append(row)
     return dict(
         world=world_name,
         seed=seed,
@@ -340,9 +328,23 @@ def table_2_3(
         noise=noise,
         mast_height=mast_height,
         z_floor=z_floor,
-        poses=poses,
+        poses=[list(map(float, p)) for p in poses],
         rows=rows,
     )
+
+
+def _world_and_poses(world_name: str, n: int, seed: int):
+    from bubble_explore import sim
+
+    if world_name == "dome":
+        from bubble_explore.datasets.generate import a100_dome_poses
+
+        world = sim.dome(seed=seed)
+        return world, [tuple(p) for p in a100_dome_poses(world, n, seed)]
+    if world_name == "jacksboro":
+        world = sim.dem("jacksboro")
+        return world, dome_locations(world, n, seed, radius=15.0)
+    raise ValueError(f"world must be 'dome' or 'jacksboro', got {world_name!r}")
 
 
 @reproduce_app.command("table-2.3")
@@ -359,40 +361,39 @@ def table_2_3_cmd(
     if world not in ("dome", "jacksboro"):
         raise typer.BadParameter(f"world must be 'dome' or 'jacksboro', got {world!r}")
     res = table_2_3(locations, seed, noise=noise, world_name=world)
-    t = Table(
-        title=f"Table 2.3 — average E_dz vs tilt step, {locations} base points on the "
-        f"{world} world (seed {seed}), f1 step 0.36 deg, f2 -30..-3 deg, noise "
-        f"{noise * 100:g} cm, sensor {res['mast_height']} m above the base"
-    )
-    for c in (
-        "tilt step deg",
-        "thesis E_dz %",
-        "two-plane E_dz %",
-        "two-plane |err| m",
-        "profile E_dz %",
-        "profile |err| m",
-        "unlevelled E_dz %",
-        "unlevelled |err| m",
-    ):
-        t.add_column(c, justify="right")
-    for r in res["rows"]:
-        t.add_row(
-            f"{r['tilt_step_deg']:g}",
-            f"{100 * r['thesis_e_dz']:.0f}",
-            f"{100 * r['model_mean']:.2f}",
-            f"{r['model_abs_mean']:.3f}",
-            f"{100 * r['profile_mean']:.2f}",
-            f"{r['profile_abs_mean']:.3f}",
-            f"{100 * r['unlevelled_mean']:.2f}",
-            f"{r['unlevelled_abs_mean']:.3f}",
-        )
     console = _console()
-    console.print(t)
+    for tag, where in (
+        ("", "at each bubble's own true ground points (the thesis)"),
+        (
+            "fine_",
+            "on one fixed fine set: the true ground points of a 0.5 deg bubble from the same pose",
+        ),
+    ):
+        t = Table(
+            title=f"Table 2.3 — average E_dz vs tilt step, {locations} base points on the "
+            f"{world} world (seed {seed}), f1 step 0.36 deg, f2 -30..-3 deg, range noise "
+            f"{noise * 100:g} cm, sensor {res['mast_height']} m above the base; evaluated {where}"
+        )
+        t.add_column("tilt step deg", justify="right")
+        t.add_column("thesis E_dz %", justify="right")
+        for est in ESTIMATORS:
+            t.add_column(f"{est} E_dz % / ratio % / |err| m", justify="right")
+        for r in res["rows"]:
+            cells = [f"{r['tilt_step_deg']:g}", f"{100 * r['thesis_e_dz']:.0f}"]
+            for est in ESTIMATORS:
+                k = tag + est
+                cells.append(
+                    f"{100 * r[k + '_e_dz']:.2f} / {100 * r[k + '_e_dz_ratio']:.2f} / "
+                    f"{r[k + '_abs_mean']:.4f}"
+                )
+            t.add_row(*cells)
+        console.print(t)
     console.print(
-        "two-plane: the compact slope map (2 N1 numbers); profile: the bubble's own "
-        "levelled heights, linear in distance; unlevelled: two-plane without the IMU "
-        "attitude. E_dz: mean |dz* - dz| / |dz*| over true ground points with |dz*| >= "
-        f"{res['z_floor']} m of a fine 0.5 deg bubble."
+        "two_plane: the slope map's two planes per pan (2 N1 numbers, 2.23-2.26); profile: the "
+        "bubble's own levelled heights, smoothed and linear in distance; *_unlevelled: the same "
+        "without the robot's pitch and roll. E_dz: the thesis' mean |dz* - dz| / |dz*| over "
+        f"true ground points with |dz*| >= {res['z_floor']} m; ratio: sum |dz* - dz| / sum "
+        "|dz*|; |err|: mean absolute error (m). Target: at most half the thesis."
     )
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
