@@ -1,19 +1,126 @@
-"""`bubble-explore demo`: the main job on the built-in default world, writing its figures."""
+"""`bubble-explore demo`: for now, a bubble surface of a synthetic scene (a box room with a ramp,
+ranges from exact ray/plane intersections), built from an unorganized cloud and drawn with its
+double Fourier reconstruction and a rotated copy. Writes figures and the bubble (npz, PCD)."""
 
+from __future__ import annotations
+
+import math
 from pathlib import Path
 
+import numpy as np
 import typer
 
 from bubble_explore.cli import app
 
+DEG = math.pi / 180
+
 
 @app.command()
-def demo(out: Path = typer.Option(Path("demo_out"), help="Folder for the figures and tables.")):
+def demo(
+    out: Path = typer.Option(Path("demo_out"), help="Folder for the figures and tables."),  # noqa: B008
+    seed: int = typer.Option(0, help="Seed of the synthetic scan."),
+):
     """Run the main job on the built-in default world and write its figures."""
     out.mkdir(parents=True, exist_ok=True)
-    raise typer.Exit(code=_run_demo(out))
+    raise typer.Exit(code=_run_demo(out, seed))
 
 
-def _run_demo(out: Path) -> int:
-    typer.echo("demo: not built yet", err=True)
-    return 1
+def room_with_ramp(directions: np.ndarray, height: float = 0.8) -> np.ndarray:
+    """Ranges along unit ``directions`` (..., 3) from a sensor ``height`` m above the floor of a
+    box room x in [-12, 9] m, y in [-7, 10] m, 3 m tall, with a 15 deg ramp rising along +x from
+    x = 3 m (exact ray/plane intersections; +inf where a ray meets nothing)."""
+    slope = math.tan(15 * DEG)
+    planes = [  # (normal n, offset c): points p with n . p = c, sensor at the origin
+        (np.array([1.0, 0, 0]), 9.0),
+        (np.array([-1.0, 0, 0]), 12.0),
+        (np.array([0, 1.0, 0]), 10.0),
+        (np.array([0, -1.0, 0]), 7.0),
+        (np.array([0, 0, 1.0]), 3.0 - height),
+    ]
+    best = np.full(directions.shape[:-1], np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for n, c in planes:
+            t = c / (directions @ n)
+            best = np.where((t > 0) & (t < best), t, best)
+        floor = -height / directions[..., 2]
+        ok = (floor > 0) & (floor * directions[..., 0] < 3.0)
+        best = np.where(ok & (floor < best), floor, best)
+        # ramp: z = -height + slope (x - 3) for x >= 3
+        ramp = (-height - 3 * slope) / (directions[..., 2] - slope * directions[..., 0])
+        ok = (ramp > 0) & (ramp * directions[..., 0] >= 3.0)
+        best = np.where(ok & (ramp < best), ramp, best)
+    return best
+
+
+def synthetic_scan(grid, max_range: float, seed: int):
+    """One jittered ray per cell of ``grid`` (shuffled: an unorganized cloud) with 1 cm range
+    noise and an intensity that falls with range; rays past ``max_range`` return nothing."""
+    rng = np.random.default_rng(seed)
+    n = grid.n_pan * grid.n_tilt
+    cells = rng.permutation(n)
+    j, k = cells // grid.n_pan, cells % grid.n_pan
+    pan = grid.pans[k] + rng.uniform(-0.4, 0.4, n) * grid.pan_step
+    tilt = grid.tilts[j] + rng.uniform(-0.4, 0.4, n) * grid.tilt_step
+    d = np.stack([np.cos(tilt) * np.cos(pan), np.cos(tilt) * np.sin(pan), np.sin(tilt)], axis=1)
+    r = room_with_ramp(d) + rng.normal(0.0, 0.01, n)
+    hit = r <= max_range
+    intensity = np.clip(1.0 - r / (1.5 * max_range), 0, 1)
+    return d[hit] * r[hit, None], d[~hit], intensity[hit]
+
+
+def _run_demo(out: Path, seed: int = 0) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bubble_explore import Bubble, BubbleGrid, viz
+
+    grid = BubbleGrid(1000, -30.0 * DEG, -2.5 * DEG, 56)  # the thesis' CPET3DM grid
+    max_range = 15.0
+    points, open_rays, intensity = synthetic_scan(grid, max_range, seed)
+    bubble = Bubble.from_points(
+        points, grid, max_range, open_rays=open_rays, features={"intensity": intensity}
+    )
+    h1, h2 = 48, 6
+    smooth = Bubble.from_fourier(bubble.fourier(h1, h2), grid)
+    turned = bubble.rotated(90 * DEG)
+
+    fig = viz.new_figure(figsize=(14, 11), constrained_layout=True)
+    gs = fig.add_gridspec(3, 2, height_ratios=[1, 1, 1.6])
+    viz.plot_bubble(
+        bubble,
+        fig.add_subplot(gs[0, :]),
+        title=f"bubble surface from {len(points)} points (white: open, > {max_range} m)",
+    )
+    viz.plot_bubble(
+        smooth,
+        fig.add_subplot(gs[1, 0]),
+        title=f"double Fourier reconstruction, H1={h1}, H2={h2} (finite cells fitted)",
+    )
+    viz.plot_bubble(turned, fig.add_subplot(gs[1, 1]), title="after turning 90 deg CCW")
+    viz.plot_bubble_points(
+        bubble,
+        fig.add_subplot(gs[2, 0], projection="3d"),
+        title="back-projected points (sensor frame)",
+    )
+    viz.plot_bubble(
+        bubble,
+        fig.add_subplot(gs[2, 1]),
+        channel="intensity",
+        cmap="gray",
+        title="intensity channel",
+    )
+    figure = out / "bubble_surface.png"
+    fig.savefig(figure, dpi=110)
+    viz.close(fig)
+    bubble.save(out / "bubble.npz")
+    bubble.save_pcd(out / "bubble.pcd")
+
+    finite = np.isfinite(bubble.ranges)
+    rms = float(np.sqrt(np.nanmean((smooth.ranges - bubble.ranges)[finite] ** 2)))
+    typer.echo(
+        f"bubble {grid.n_tilt}x{grid.n_pan}: {int(finite.sum())} cells with returns, "
+        f"{int(np.isposinf(bubble.ranges).sum())} open, {int(np.isnan(bubble.ranges).sum())} "
+        f"unknown; Fourier ({h1}, {h2}) rms error {rms:.3f} m"
+    )
+    typer.echo(f"wrote {figure}, {out / 'bubble.npz'}, {out / 'bubble.pcd'}")
+    return 0
