@@ -1,8 +1,9 @@
-<!-- Three robots exploring one simulated world together: one emulator node serves three
+<!-- Three (robots:=2: two) robots exploring one simulated world together: one emulator node serves three
      Jaguar boards and Hokuyos on 127.0.0.1; each robot runs in its own namespace and they share
      positions on /team/positions (nav_msgs/Odometry). Robots may run on different machines under
      one master: start each robot.launch where its hardware is. -->
 <launch>
+  <arg name="robots" default="3"/>  <!-- 2 or 3 -->
   <arg name="world" default="office"/>
   <arg name="seed" default="0"/>
   <arg name="port_offset" default="0"/>
@@ -15,7 +16,7 @@
   <node pkg="bubble_explore_driver" type="emulator" name="emulator" output="screen">
     <param name="world" value="$(arg world)"/>
     <param name="seed" value="$(arg seed)"/>
-    <param name="robots" value="3"/>
+    <param name="robots" value="$(arg robots)"/>
     <rosparam param="names">[robot_0, robot_1, robot_2]</rosparam>
     <rosparam param="poses">[[1.0, 0.0, 0.0], [2.5, 0.0, 0.0], [4.0, 0.0, 0.0]]</rosparam>
     <param name="jaguar_port" value="$(eval 10001 + arg('port_offset'))"/>
@@ -48,7 +49,7 @@
     <arg name="map_dir" value="$(arg map_root)/robot_1"/>
     <arg name="seed" value="$(arg seed)"/>
   </include>
-  <include file="$(find bubble_explore_driver)/launch/robot.launch">
+  <include if="$(eval arg('robots') >= 3)" file="$(find bubble_explore_driver)/launch/robot.launch">
     <arg name="name" value="robot_2"/>
     <arg name="robot_ip" value="127.0.0.1"/>
     <arg name="jaguar_port" value="$(eval 10021 + arg('port_offset'))"/>
