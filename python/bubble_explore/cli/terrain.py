@@ -398,3 +398,129 @@ def table_2_3_cmd(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"table_2_3_{world}.json").write_text(json.dumps(res, indent=1))
+
+
+# --------------------------------------------------------------------------------------------
+# Figures 2.5 and 2.7
+# --------------------------------------------------------------------------------------------
+
+# The three base points of Figure 2.5 (x, y in metres).
+FIGURE_2_5_POINTS = ((4.9, 2.2), (0.0, 0.0), (-6.7, -9.8))
+
+
+def figure_2_5(world_name: str, out: Path, noise: float = 0.01, seed: int = 0) -> Path:
+    """Bubble surface, true elevation map and the estimated ones (two-plane and profile) at the
+    three base points of Figure 2.5."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bubble_explore import sim
+
+    world, _ = _world_and_poses(world_name, 1, seed)
+    laser = sim.Laser3D(_grid(0.5), max_range=40.0, noise_std=noise, seed=seed + 1)
+    fig, axes = plt.subplots(3, 4, figsize=(17, 12))
+    for row, (x, y) in zip(axes, FIGURE_2_5_POINTS):
+        pose = world.nearest_free((x, y)) if not world.is_free(x, y, 0.5) else (x, y, 0.0)
+        pose = (float(pose[0]), float(pose[1]), 0.0)
+        truth = _truth_cells(world, laser, pose)
+        res = location_maps(world, pose, laser, truth, noise)
+        t = truth[3]
+        pts = laser.grid.directions() @ t[:3, :3].T
+        r = np.where(np.isfinite(res["ranges"]), res["ranges"], np.nan)
+        xy = t[:2, 3] + r[..., None] * pts[..., :2]
+        ext = [0, 360, np.degrees(laser.grid.tilt_min), np.degrees(laser.grid.tilt_max)]
+        im = row[0].imshow(r, origin="lower", aspect="auto", extent=ext, cmap="viridis")
+        row[0].set(
+            title=f"bubble surface at c = [{pose[0]:.1f} {pose[1]:.1f}]",
+            xlabel="pan f1 (deg)",
+            ylabel="tilt f2 (deg)",
+        )
+        fig.colorbar(im, ax=row[0], label="range (m)")
+        dz_t = res["dz_true"]
+        lim = np.nanpercentile(np.abs(dz_t), 99) or 0.1
+        panels = (
+            ("actual elevation map", dz_t, None),
+            ("two-plane slope map", res["maps"]["two_plane"], res["errors"]["two_plane"]),
+            ("bubble profile (ours)", res["maps"]["profile"], res["errors"]["profile"]),
+        )
+        for ax, (title, dz, err) in zip(row[1:], panels):
+            sc = ax.scatter(
+                xy[..., 0].ravel(),
+                xy[..., 1].ravel(),
+                c=dz.ravel(),
+                s=0.3,
+                cmap="terrain",
+                vmin=-lim,
+                vmax=lim,
+            )
+            ax.plot(*t[:2, 3], "kx", ms=10, mew=2)
+            if err is not None:
+                title += f"\nE_dz {100 * err['e_dz']:.1f} %, |err| {err['abs_mean']:.3f} m"
+            ax.set(title=title, xlabel="x (m)", ylabel="y (m)", aspect="equal")
+            fig.colorbar(sc, ax=ax, label="delta z (m)")
+    fig.suptitle(
+        f"Figure 2.5 on the {world_name} world (f1 0.36 deg, f2 -30..-3 deg at 0.5 "
+        f"deg, range noise {noise * 100:g} cm)"
+    )
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"figure_2_5_{world_name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_2_7(
+    world_name: str, out: Path, n_locations: int = 50, noise: float = 0.01, seed: int = 0
+) -> tuple[Path, dict]:
+    """E_dz for each base point of the set (tilt step 0.5 deg), two-plane and profile."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = table_2_3(n_locations, seed, steps=(0.5,), noise=noise, world_name=world_name)
+    row = res["rows"][0]
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    idx = np.arange(1, n_locations + 1)
+    for est, style in (("two_plane", "o-"), ("profile", "s-")):
+        e = 100 * np.array(row[f"{est}_per_location"])
+        ax.plot(idx, e, style, ms=4, label=f"{est} (mean {np.nanmean(e):.2f} %)")
+    ax.axhline(3.0, color="k", ls="--", label="thesis mean (3 %)")
+    ax.set(
+        xlabel="base point",
+        ylabel="E_dz (%)",
+        yscale="log",
+        title=f"Figure 2.7 on the {world_name} world: E_dz per base point",
+    )
+    ax.legend()
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"figure_2_7_{world_name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path, res
+
+
+@reproduce_app.command("figure-2.5")
+def figure_2_5_cmd(
+    world: str = typer.Option("dome", help="'dome' (a100_dome-like) or 'jacksboro' (DEM)."),
+    out: Path = typer.Option(Path("figures"), help="Folder for the PNG."),  # noqa: B008
+    noise: float = typer.Option(0.01, help="Range noise standard deviation (m)."),
+):
+    """Figure 2.5: bubble surface, actual and estimated elevation maps at three base points."""
+    typer.echo(figure_2_5(world, out, noise))
+
+
+@reproduce_app.command("figure-2.7")
+def figure_2_7_cmd(
+    world: str = typer.Option("dome", help="'dome' (a100_dome-like) or 'jacksboro' (DEM)."),
+    out: Path = typer.Option(Path("figures"), help="Folder for the PNG."),  # noqa: B008
+    locations: int = typer.Option(50, help="Number of base points."),
+    noise: float = typer.Option(0.01, help="Range noise standard deviation (m)."),
+):
+    """Figure 2.7: E_dz for each base point of the dome set."""
+    path, _ = figure_2_7(world, out, locations, noise)
+    typer.echo(path)
