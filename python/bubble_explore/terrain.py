@@ -827,8 +827,9 @@ def profile_heights(
     elevation: ElevationMap,
     d_query,
     *,
+    range_noise: float = 0.01,
     pan_half: int = 4,
-    window: float = 0.05,
+    window: float | None = None,
     obstacle_slope: float = math.radians(60.0),
     obstacle_rise: float = 0.05,
 ):
@@ -839,7 +840,8 @@ def profile_heights(
     a gradient steeper than ``obstacle_slope`` (walls, rocks) are not terrain and are dropped.
     Range noise moves a point along its ray, so the rest are denoised along their rays: each
     range is replaced by the mean range of the terrain cells of the same tilt within
-    ``pan_half`` pans (periodic) whose ranges are within ``window`` m of it. The heights are
+    ``pan_half`` pans (periodic) whose ranges are within ``window`` m of it (default: five
+    times ``range_noise``, the range noise standard deviation in m). The heights are
     then interpolated linearly in distance along each pan, starting from the base plane (0 at
     d = 0). NaN where a pan has no points or beyond its farthest point."""
     dc, dz_m = elevation.dc, elevation.dz_measured
@@ -850,6 +852,9 @@ def profile_heights(
     d_query = np.asarray(d_query, dtype=float)
     if d_query.ndim != 2 or d_query.shape[1] != n_pan:
         raise ValueError(f"d_query must have shape (M, n_pan={n_pan}), got {d_query.shape}")
+    if not range_noise >= 0.0:
+        raise ValueError(f"range_noise must be >= 0 m, got {range_noise}")
+    window = 5.0 * range_noise if window is None else float(window)
     ok = np.isfinite(dc) & np.isfinite(dz_m)
     # Obstacles, pan by pan in order of distance: a steep rise above the last ground point.
     order = np.argsort(np.where(ok, dc, np.inf).T, axis=1, kind="stable")

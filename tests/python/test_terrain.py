@@ -212,3 +212,31 @@ def test_bad_input():
         T.slope_map(b, 0.5, pitch=2.0)
     with pytest.raises(ValueError, match="compact"):
         T.reconstruct(np.zeros((3, 72)), GRID, 0.5)
+
+
+def test_profile_heights_denoise_along_rays_and_drop_obstacles():
+    h, grid = 0.5, BubbleGrid(360, -60 * DEG, -2 * DEG, 117)
+    clean = T.two_plane_world_ranges(grid, 6 * DEG, 1.5, h)
+    noisy = T.two_plane_world_ranges(grid, 6 * DEG, 1.5, h, noise=0.01, seed=4)
+    em_c = T.elevation_map(clean, T.slope_map(clean, h, grid=grid), grid=grid)
+    em_n = T.elevation_map(noisy, T.slope_map(noisy, h, grid=grid), grid=grid)
+    truth = T.two_plane_world_height(em_c.dc_x, em_c.dc_y, 6 * DEG, 1.5)
+    prof = T.profile_heights(em_n, em_c.dc, range_noise=0.01)
+    raw = T.elevation_error(
+        em_n.dz_measured, T.two_plane_world_height(em_n.dc_x, em_n.dc_y, 6 * DEG, 1.5)
+    )["abs_mean"]
+    assert T.elevation_error(prof, truth)["abs_mean"] < 0.6 * raw
+    # A wall 3 m ahead: its points are not terrain, the ground before it is kept.
+    walled = clean.copy()
+    d = clean * np.cos(grid.tilts)[:, None]
+    hit = d > 3.0
+    walled[hit] = 3.0 / np.cos(grid.tilts[np.nonzero(hit)[0]])  # vertical face at d = 3
+    em_w = T.elevation_map(walled, T.slope_map(walled, h, grid=grid), grid=grid)
+    q = np.full((1, grid.n_pan), 2.0)
+    np.testing.assert_allclose(
+        T.profile_heights(em_w, q, range_noise=0.0)[0],
+        T.two_plane_world_height(2.0 * np.cos(grid.pans), 2.0 * np.sin(grid.pans), 6 * DEG, 1.5),
+        atol=2e-4,  # linear interpolation across the slope's start where it falls near d = 2
+    )
+    with pytest.raises(ValueError, match="d_query"):
+        T.profile_heights(em_w, np.zeros((2, 3)))

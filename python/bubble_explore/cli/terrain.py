@@ -238,14 +238,16 @@ def _grid(tilt_step_deg: float, pan_step_deg: float = 0.36, tilt_min=-30.0, tilt
 
 
 def _truth_cells(world, laser, pose):
-    """Noise-free ground hits of ``laser`` at ``pose``: (horizontal distance (n_tilt, n_pan) in
-    the levelled frame, true delta z, ground mask), relative to the base's ground point."""
+    """Noise-free ground hits of ``laser`` at ``pose``: (horizontal distance (n_tilt, n_pan)
+    from the sensor, true delta z over the base's ground point, mask of the cells whose ray
+    hits the ground mesh rather than a wall or an obstacle, world<-sensor transform)."""
     t = laser.world_from_sensor(world, pose)
-    r = laser.true_ranges(world, pose)
     dirs = laser.grid.directions() @ t[:3, :3].T  # world-frame directions, (n_tilt, n_pan, 3)
+    r, ids = world.caster.cast(t[:3, 3], dirs.reshape(-1, 3), laser.max_range, return_ids=True)
+    r, ids = r.reshape(laser.grid.shape), ids.reshape(laser.grid.shape)
+    ground = (ids >= 0) & (ids < world.ground.mesh().n_triangles) & np.isfinite(r)
     with np.errstate(invalid="ignore"):
         p = t[:3, 3] + np.where(np.isfinite(r), r, np.nan)[..., None] * dirs
-        ground = np.isfinite(r) & (np.abs(p[..., 2] - world.height(p[..., 0], p[..., 1])) < 0.05)
     z0 = t[2, 3] - laser.mast_height * t[2, 2]
     d = np.hypot(p[..., 0] - t[0, 3], p[..., 1] - t[1, 3])
     return d, p[..., 2] - z0, ground, t
@@ -282,7 +284,7 @@ def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01
                 run = d_true - lam
                 dz_m = np.where(run > 0, np.tan(sm.theta)[None, :] * run, 0.0)
             dz_m = np.where(sm.kind[None, :] == T.UNKNOWN, np.nan, dz_m)
-            dz_p = T.profile_heights(em, d_true)
+            dz_p = T.profile_heights(em, d_true, range_noise=noise)
             for name, dz in (("two_plane", dz_m), ("profile", dz_p)):
                 out[key][name + suffix] = T.elevation_error(dz, dz_star, z_floor=z_floor)
                 if key == "errors":
