@@ -1,8 +1,109 @@
-// Bindings for alignment.hpp (wrapped by bubble_explore/*.py).
+// Bindings for alignment.hpp (wrapped by bubble_explore/pose.py).
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
 #include "bindings.hpp"
+#include "bubble/alignment.hpp"
 
 namespace bubble::py {
 
-void bind_alignment(pybind11::module_& m) { (void)m; }
+void bind_alignment(pybind11::module_& m) {
+    namespace py = pybind11;
+    using Ref = Eigen::Ref<const Surface>;
+
+    m.def(
+        "_heading_offset",
+        [](const BubbleGrid& grid, const Ref& expected, const Ref& actual, bool refine,
+           int refine_iterations, double min_overlap, int coarse_rows) {
+            HeadingParams p;
+            p.coarse_rows = coarse_rows;
+            p.refine = refine;
+            p.refine_iterations = refine_iterations;
+            p.min_overlap = min_overlap;
+            HeadingResult r;
+            {
+                py::gil_scoped_release release;
+                r = HeadingOffset(grid, Surface(expected), Surface(actual), p);
+            }
+            py::dict out;
+            out["dalpha"] = r.dalpha;
+            out["shift"] = r.shift;
+            out["cost"] = r.cost;
+            out["costs"] = r.costs;
+            out["overlap"] = r.overlap;
+            return out;
+        },
+        py::arg("grid"), py::arg("expected"), py::arg("actual"), py::arg("refine") = true,
+        py::arg("refine_iterations") = 10, py::arg("min_overlap") = 0.2,
+        py::arg("coarse_rows") = 12);
+
+    m.def(
+        "_translation_offset",
+        [](const BubbleGrid& grid, const Ref& before, const Ref& after, double motion_pan,
+           double pan_window, double tilt_window, bool both_ways) {
+            TranslationParams p;
+            p.motion_pan = motion_pan;
+            p.pan_window = pan_window;
+            p.tilt_window = tilt_window;
+            p.both_ways = both_ways;
+            const TranslationResult r = TranslationOffset(grid, Surface(before), Surface(after), p);
+            return py::make_tuple(r.distance, r.spread, r.used);
+        },
+        py::arg("grid"), py::arg("before"), py::arg("after"), py::arg("motion_pan"),
+        py::arg("pan_window"), py::arg("tilt_window"), py::arg("both_ways"));
+
+    m.def(
+        "_predict_bubble",
+        [](const BubbleGrid& grid, const Ref& ranges, double x, double y, double alpha) {
+            return PredictBubble(grid, Surface(ranges), Pose2{x, y, alpha});
+        },
+        py::arg("grid"), py::arg("ranges"), py::arg("x"), py::arg("y"), py::arg("alpha"));
+
+    m.def(
+        "_align",
+        [](const BubbleGrid& grid, const Ref& reference, const Ref& current, double x, double y,
+           double alpha, int max_iterations, double max_correspondence,
+           double initial_gate_fraction, double huber, int stride, int normal_span,
+           double max_normal_z, double max_normal_angle, bool prealign) {
+            AlignParams p;
+            p.max_iterations = max_iterations;
+            p.max_correspondence = max_correspondence;
+            p.initial_gate_fraction = initial_gate_fraction;
+            p.huber = huber;
+            p.stride = stride;
+            p.normal_span = normal_span;
+            p.max_normal_z = max_normal_z;
+            p.prealign = prealign;
+            p.max_normal_angle = max_normal_angle;
+            AlignResult r;
+            {
+                py::gil_scoped_release release;
+                r = Align(grid, Surface(reference), Surface(current), Pose2{x, y, alpha}, p);
+            }
+            py::dict out;
+            out["motion"] = py::make_tuple(r.motion.x, r.motion.y, r.motion.alpha);
+            out["iterations"] = r.iterations;
+            out["correspondences"] = r.correspondences;
+            out["rmse"] = r.rmse;
+            out["converged"] = r.converged;
+            out["prealigned"] = r.prealigned;
+            return out;
+        },
+        py::arg("grid"), py::arg("reference"), py::arg("current"), py::arg("x"), py::arg("y"),
+        py::arg("alpha"), py::arg("max_iterations"), py::arg("max_correspondence"),
+        py::arg("initial_gate_fraction"), py::arg("huber"), py::arg("stride"),
+        py::arg("normal_span"), py::arg("max_normal_z"), py::arg("max_normal_angle"),
+        py::arg("prealign"));
+
+    m.def(
+        "_slope_position_update",
+        [](const Eigen::Vector3d& c, const Eigen::Vector2d& step, double theta, double lambda1,
+           int model) {
+            if (model != 0 && model != 1)
+                throw std::invalid_argument("slope_position_update: model must be 0 or 1");
+            return SlopePositionUpdate(c, step, theta, lambda1, static_cast<SlopeModel>(model));
+        },
+        py::arg("c"), py::arg("step"), py::arg("theta"), py::arg("lambda1"), py::arg("model"));
+}
 
 }  // namespace bubble::py

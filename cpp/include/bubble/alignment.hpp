@@ -1,0 +1,125 @@
+#pragma once
+// Pose correction in bubble space (thesis 3.3): compare the bubble the robot expected with the one
+// it got after a motion.
+//   HeadingOffset      3.8: rotation minimising the squared bubble difference, by circular
+//                      cross-correlation over pan (DFT), refined below one pan step.
+//   TranslationOffset  3.9-3.11: range difference ahead, robust over a window of cells.
+//   PredictBubble      3.5-3.7: the previous bubble seen from the planned pose.
+//   Align              ICP-like: (dx, dy, dalpha) by projective association on the bubble grid
+//                      and point-to-plane Gauss-Newton, started from odometry.
+//   SlopePositionUpdate 3.3.3: position after a step onto a ramp or incline.
+// All ranges are (n_tilt, n_pan) surfaces on one BubbleGrid. NaN (no measurement) and +inf (open
+// space) cells carry no range to compare and are left out of every sum below.
+#include <Eigen/Core>
+
+#include "bubble/bubble.hpp"
+
+namespace bubble {
+
+struct HeadingParams {
+    // Refine the best whole pan shift below one step (parabola, then Gauss-Newton on the shift
+    // with Catmull-Rom interpolation in pan and Huber weights).
+    bool refine = true;
+    int refine_iterations = 10;
+    // The whole-step search uses at most this many parallels (evenly spread); the refinement
+    // uses them all.
+    int coarse_rows = 12;
+    // Cells overlapping in fewer than this fraction of the valid cells do not count as a shift.
+    double min_overlap = 0.2;
+};
+
+struct HeadingResult {
+    // actual(f1) ~ expected(f1 + dalpha): the robot turned dalpha more (counter-clockwise) than
+    // the expected bubble assumed. In (-pi, pi].
+    double dalpha = 0.0;
+    int shift = 0;          // best whole pan shift, in [0, n_pan)
+    double cost = 0.0;      // mean squared difference at the best shift (m^2)
+    Eigen::VectorXd costs;  // mean squared difference per whole shift (NaN: too little overlap)
+    int overlap = 0;        // cells compared at the best shift
+};
+
+HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, const Surface& actual,
+                            const HeadingParams& params = {});
+
+struct TranslationParams {
+    double motion_pan = 0.0;  // pan of the direction of motion in the bubble (rad)
+    // Half width of the window in pan (rad): narrow, since surfaces parallel to the motion (side
+    // walls) show no range change and must not outvote the surface ahead.
+    double pan_window = 1.0 * M_PI / 180.0;
+    double tilt_window = 3.0 * M_PI / 180.0;  // half width of the window in tilt about f2 = 0
+    // Also use the window behind (motion_pan + pi), where ranges grow by the distance moved.
+    bool both_ways = true;
+};
+
+struct TranslationResult {
+    // Distance moved along motion_pan (m): the median over the window of the per-cell horizontal
+    // range difference (3.11), each projected on the motion by cos(pan - motion_pan), which is
+    // exact for a surface normal to the motion and for the cell straight ahead. NaN if no cell
+    // pair in the window is finite in both bubbles.
+    double distance = 0.0;
+    double spread = 0.0;  // median absolute deviation of the per-cell estimates (m)
+    int used = 0;         // cell pairs in the window
+};
+
+TranslationResult TranslationOffset(const BubbleGrid& grid, const Surface& before,
+                                    const Surface& after, const TranslationParams& params = {});
+
+// The previous bubble `ranges` seen from `motion` (the new pose in the previous robot frame):
+// every finite cell moves to o' = d(o) (3.5), nearest return kept when several land on one cell;
+// +inf cells keep their (rotated) direction; cells nothing maps to are NaN (the bump removed).
+Surface PredictBubble(const BubbleGrid& grid, const Surface& ranges, const Pose2& motion);
+
+struct AlignParams {
+    int max_iterations = 30;
+    // Correspondences farther apart than this are dropped (m); the gate starts at
+    // max(max_correspondence, initial_gate_fraction * |initial translation|) and halves each
+    // iteration down to max_correspondence.
+    double max_correspondence = 0.3;
+    double initial_gate_fraction = 0.25;
+    // Scale of the Geman-McClure kernel on the point-to-plane residual at the end (m); it starts
+    // at a quarter of the initial gate and halves each iteration down to this.
+    double huber = 0.05;
+    // Normals from neighbours this many cells away; correspondences whose normal has
+    // |n_z| above max_normal_z (floor, ceiling) are left out.
+    int normal_span = 2;
+    double max_normal_z = 0.7;
+    // Associated cells whose normals differ by more than this are not matched (rad).
+    double max_normal_angle = 30.0 * M_PI / 180.0;
+    // Start from TranslationOffset along the initial direction of motion when it agrees with
+    // the initial travel within half of it (plus max_correspondence).
+    bool prealign = true;
+    // Use every stride-th cell of the current bubble in pan and tilt.
+    int stride = 2;
+    // Stop when the update is below these (m, rad).
+    double translation_tolerance = 1e-4;
+    double rotation_tolerance = 1e-5;
+};
+
+struct AlignResult {
+    Pose2 motion;  // the current bubble's pose in the reference bubble's frame
+    int iterations = 0;
+    int correspondences = 0;
+    double rmse = 0.0;  // point-to-plane residual RMS at the end (m)
+    bool converged = false;
+    bool prealigned = false;  // the start came from TranslationOffset
+};
+
+// Planar (x, y, yaw) alignment of `current` onto `reference`, both taken by a sensor at the same
+// height on a level base, from `initial` (odometry).
+AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surface& current,
+                  const Pose2& initial, const AlignParams& params = {});
+
+enum class SlopeModel {
+    // Horizontal motion shortened by cos(theta) past lambda1, height tracked.
+    kPhysical = 0,
+    // Thesis 3.3.3: c' = c + lambda1 u + R(theta) (dc - lambda1 u), 2D, height unchanged.
+    kThesis = 1,
+};
+
+// c = (x, y, z); step = planned displacement (along the ground, m) in the world plane; theta the
+// slope angle ahead (rad, positive uphill) starting lambda1 (m) ahead.
+Eigen::Vector3d SlopePositionUpdate(const Eigen::Vector3d& c, const Eigen::Vector2d& step,
+                                    double theta, double lambda1,
+                                    SlopeModel model = SlopeModel::kPhysical);
+
+}  // namespace bubble

@@ -1,0 +1,513 @@
+// Pose correction in bubble space (thesis 3.3).
+#include "bubble/alignment.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <opencv2/core.hpp>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace bubble {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kTwoPi = 2.0 * M_PI;
+
+void CheckShape(const BubbleGrid& grid, const Surface& s, const char* fn, const char* name) {
+    if (s.rows() != grid.n_tilt() || s.cols() != grid.n_pan()) {
+        std::ostringstream err;
+        err << fn << ": " << name << " must have shape (n_tilt, n_pan) = (" << grid.n_tilt() << ", "
+            << grid.n_pan() << "), got (" << s.rows() << ", " << s.cols() << ")";
+        throw std::invalid_argument(err.str());
+    }
+}
+
+double WrapPi(double a) {
+    a = std::fmod(a + M_PI, kTwoPi);
+    if (a < 0) a += kTwoPi;
+    return a - M_PI;
+}
+
+int Mod(int a, int n) { return ((a % n) + n) % n; }
+
+double Median(std::vector<double>& v) {
+    const auto mid = v.begin() + static_cast<long>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    return *mid;
+}
+
+// Nearest grid cell of a direction; false when the tilt falls outside the grid.
+bool Project(const BubbleGrid& g, double x, double y, double z, int& j, int& k) {
+    double pan = std::atan2(y, x);
+    if (pan < 0) pan += kTwoPi;
+    k = Mod(static_cast<int>(std::lround(pan / g.pan_step())), g.n_pan());
+    const double tilt = std::atan2(z, std::hypot(x, y));
+    if (g.n_tilt() == 1) {
+        j = 0;
+        return std::abs(tilt - g.tilt_min()) <= 0.5 * g.pan_step();
+    }
+    const double fj = (tilt - g.tilt_min()) / g.tilt_step();
+    if (fj < -0.5 || fj > g.n_tilt() - 0.5) return false;
+    j = std::clamp(static_cast<int>(std::lround(fj)), 0, g.n_tilt() - 1);
+    return true;
+}
+
+// Points and unit normals of a bubble's cells; normals from grid neighbours `normal_span` cells
+// away (a wide baseline keeps range noise out of them), none across a depth edge, none for
+// near-horizontal surfaces (|n_z| > max_normal_z), which carry no information on planar motion.
+struct GridCloud {
+    std::vector<Eigen::Vector3d> points, normals;
+    std::vector<std::uint8_t> valid;
+};
+
+GridCloud MakeCloud(const BubbleGrid& grid, const Surface& ranges, const AlignParams& params) {
+    const int nt = grid.n_tilt(), np = grid.n_pan();
+    const int span = std::max(1, params.normal_span);
+    GridCloud out;
+    out.points.resize(static_cast<size_t>(nt) * np);
+    out.normals.resize(out.points.size());
+    out.valid.assign(out.points.size(), 0);
+    for (int j = 0; j < nt; ++j)
+        for (int k = 0; k < np; ++k)
+            if (std::isfinite(ranges(j, k)))
+                out.points[j * np + k] = ranges(j, k) * grid.direction(j, k);
+    // Cells from (j, k) `span` steps along (dj, dk) all finite and continuous in range.
+    auto smooth = [&](int j, int k, int dj, int dk) {
+        double prev = ranges(j, k);
+        for (int q = 1; q <= span; ++q) {
+            const int jj = j + q * dj, kk = Mod(k + q * dk, np);
+            if (jj < 0 || jj >= nt) return false;
+            const double r = ranges(jj, kk);
+            if (!std::isfinite(r) || std::abs(r - prev) > 0.05 * prev + 0.05) return false;
+            prev = r;
+        }
+        return true;
+    };
+    for (int j = 0; j < nt; ++j) {
+        for (int k = 0; k < np; ++k) {
+            if (!std::isfinite(ranges(j, k))) continue;
+            if (!smooth(j, k, 0, -1) || !smooth(j, k, 0, 1)) continue;
+            const Eigen::Vector3d tp =
+                out.points[j * np + Mod(k + span, np)] - out.points[j * np + Mod(k - span, np)];
+            Eigen::Vector3d n;
+            if (nt == 1) {
+                n = Eigen::Vector3d(-tp.y(), tp.x(), 0.0);
+            } else {
+                const bool down = smooth(j, k, -1, 0), up = smooth(j, k, 1, 0);
+                if (!down && !up) continue;
+                const int jd = down ? j - span : j, ju = up ? j + span : j;
+                n = tp.cross(out.points[ju * np + k] - out.points[jd * np + k]);
+            }
+            const double len = n.norm();
+            if (!(len > 0.0)) continue;
+            n /= len;
+            if (std::abs(n.z()) > params.max_normal_z) continue;
+            out.normals[j * np + k] = n;
+            out.valid[j * np + k] = 1;
+        }
+    }
+    return out;
+}
+
+}  // namespace
+
+HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, const Surface& actual,
+                            const HeadingParams& params) {
+    CheckShape(grid, expected, "HeadingOffset", "expected");
+    CheckShape(grid, actual, "HeadingOffset", "actual");
+    if (!(params.min_overlap >= 0.0 && params.min_overlap <= 1.0))
+        throw std::invalid_argument("HeadingOffset: params.min_overlap must lie in [0, 1]");
+    if (params.refine_iterations < 0)
+        throw std::invalid_argument("HeadingOffset: params.refine_iterations must be >= 0");
+    if (params.coarse_rows < 1)
+        throw std::invalid_argument("HeadingOffset: params.coarse_rows must be >= 1");
+    const int nt = grid.n_tilt(), np = grid.n_pan();
+
+    // Parallels used by the whole-step search (evenly spread, at most coarse_rows of them).
+    const int nc = std::min(nt, params.coarse_rows);
+    std::vector<int> rows(nc);
+    for (int i = 0; i < nc; ++i)
+        rows[i] = nc == 1 ? nt / 2 : static_cast<int>(std::lround(i * (nt - 1.0) / (nc - 1.0)));
+
+    // Masked channels m, m x, m x^2 of both bubbles (finite cells only), one row per parallel.
+    cv::Mat me(nc, np, CV_64F), e1(nc, np, CV_64F), e2(nc, np, CV_64F);
+    cv::Mat ma(nc, np, CV_64F), a1(nc, np, CV_64F), a2(nc, np, CV_64F);
+    int ne = 0, na = 0;
+    for (int i = 0; i < nc; ++i) {
+        const double* er = expected.row(rows[i]).data();
+        const double* ar = actual.row(rows[i]).data();
+        double *pme = me.ptr<double>(i), *pe1 = e1.ptr<double>(i), *pe2 = e2.ptr<double>(i);
+        double *pma = ma.ptr<double>(i), *pa1 = a1.ptr<double>(i), *pa2 = a2.ptr<double>(i);
+        for (int k = 0; k < np; ++k) {
+            const double e = er[k], a = ar[k];
+            const bool ve = std::isfinite(e), va = std::isfinite(a);
+            ne += ve;
+            na += va;
+            pme[k] = ve;
+            pe1[k] = ve ? e : 0.0;
+            pe2[k] = ve ? e * e : 0.0;
+            pma[k] = va;
+            pa1[k] = va ? a : 0.0;
+            pa2[k] = va ? a * a : 0.0;
+        }
+    }
+    if (ne == 0) throw std::invalid_argument("HeadingOffset: expected has no finite cell");
+    if (na == 0) throw std::invalid_argument("HeadingOffset: actual has no finite cell");
+
+    // (3.8) as circular cross-correlations over pan: for shift s,
+    // sum_k m_e(k+s) m_a(k) (e(k+s) - a(k))^2 = C(m_a, m_e e^2) + C(m_a a^2, m_e) - 2 C(m_a a, m_e
+    // e) with C(x, y)(s) = sum_k x(k) y(k+s) = IDFT(conj(X) Y), summed over parallels.
+    auto spectrum = [](const cv::Mat& m) {
+        cv::Mat f;
+        cv::dft(m, f, cv::DFT_ROWS | cv::DFT_COMPLEX_OUTPUT);
+        return f;
+    };
+    const cv::Mat fme = spectrum(me), fe1 = spectrum(e1), fe2 = spectrum(e2);
+    const cv::Mat fma = spectrum(ma), fa1 = spectrum(a1), fa2 = spectrum(a2);
+    auto correlate = [&](const cv::Mat& fx, const cv::Mat& fy) {
+        cv::Mat prod, sum, out;
+        cv::mulSpectrums(fy, fx, prod, cv::DFT_ROWS, true);
+        cv::reduce(prod, sum, 0, cv::REDUCE_SUM, CV_64F);
+        cv::idft(sum, out, cv::DFT_SCALE | cv::DFT_REAL_OUTPUT);
+        return out;
+    };
+    const cv::Mat count = correlate(fma, fme);
+    const cv::Mat t1 = correlate(fma, fe2);
+    const cv::Mat t2 = correlate(fa2, fme);
+    const cv::Mat t3 = correlate(fa1, fe1);
+
+    HeadingResult out;
+    out.costs = Eigen::VectorXd::Constant(np, kNaN);
+    const double min_count = std::max(1.0, params.min_overlap * std::min(ne, na));
+    double best = kInf;
+    for (int s = 0; s < np; ++s) {
+        const double n = std::round(count.at<double>(0, s));
+        if (n < min_count) continue;
+        const double c = std::max(
+            0.0, (t1.at<double>(0, s) + t2.at<double>(0, s) - 2.0 * t3.at<double>(0, s)) / n);
+        out.costs[s] = c;
+        if (c < best) {
+            best = c;
+            out.shift = s;
+            out.overlap = static_cast<int>(n);
+        }
+    }
+    if (!std::isfinite(best))
+        throw std::invalid_argument("HeadingOffset: the bubbles never overlap enough");
+    out.cost = best;
+
+    double x = out.shift;  // continuous shift in pan cells
+    if (params.refine) {
+        const double cm = out.costs[Mod(out.shift - 1, np)], cp = out.costs[Mod(out.shift + 1, np)];
+        const double den = cm - 2.0 * best + cp;
+        if (std::isfinite(cm) && std::isfinite(cp) && den > 0.0)
+            x += std::clamp(0.5 * (cm - cp) / den, -0.5, 0.5);
+        // Gauss-Newton on r(x) = e(k + x) - a(k) over every parallel, e interpolated in pan by
+        // Catmull-Rom splines; cells whose four samples straddle a depth edge are left out and
+        // residuals are Huber-weighted at three robust standard deviations (median absolute
+        // residual of a first pass over a sample of the cells).
+        //
+        // Range noise interpolated from the samples has a variance sigma^2 S(f), S the sum of
+        // the squared weights, lowest between samples: left alone it pulls the shift towards half
+        // steps. sigma^2 is estimated from second differences along pan (variance 6 sigma^2 on
+        // smooth surfaces) and its term is taken out of the cost.
+        const int w = np + 4;  // rows of e padded by wrap-around: index k + 2 holds pan k
+        std::vector<double> pad(static_cast<size_t>(nt) * w);
+        for (int j = 0; j < nt; ++j) {
+            const double* er = expected.row(j).data();
+            double* pr = pad.data() + static_cast<size_t>(j) * w;
+            pr[0] = er[np - 2];
+            pr[1] = er[np - 1];
+            std::copy(er, er + np, pr + 2);
+            pr[np + 2] = er[0];
+            pr[np + 3] = er[1];
+        }
+        double noise_var = 0.0;
+        {
+            std::vector<double> d2;
+            for (int j = 0; j < nt; ++j) {
+                const double* er = expected.row(j).data();
+                for (int k = 1; k + 1 < np; k += 5) {
+                    const double a = er[k - 1], b = er[k], c = er[k + 1];
+                    if (!std::isfinite(a) || !std::isfinite(b) || !std::isfinite(c)) continue;
+                    if (std::abs(a - b) > 0.05 * b + 0.05 || std::abs(c - b) > 0.05 * b + 0.05)
+                        continue;
+                    d2.push_back(std::abs(a - 2.0 * b + c));
+                }
+            }
+            if (!d2.empty()) {
+                const double sigma = 1.4826 * Median(d2) / std::sqrt(6.0);
+                noise_var = sigma * sigma;
+            }
+        }
+        double huber = kInf;
+        for (int it = 0; it <= params.refine_iterations; ++it) {
+            const bool scale_pass = it == 0;
+            const double fl = std::floor(x);
+            const int i0 = Mod(static_cast<int>(fl), np);
+            const double f = x - fl, f2 = f * f, f3 = f2 * f;
+            // Catmull-Rom weights for samples at -1, 0, 1, 2 and their derivatives in f.
+            const double c0 = 0.5 * (-f3 + 2 * f2 - f), c1 = 0.5 * (3 * f3 - 5 * f2 + 2);
+            const double c2 = 0.5 * (-3 * f3 + 4 * f2 + f), c3 = 0.5 * (f3 - f2);
+            const double d0 = 0.5 * (-3 * f2 + 4 * f - 1), d1 = 0.5 * (9 * f2 - 10 * f);
+            const double d2 = 0.5 * (-9 * f2 + 8 * f + 1), d3 = 0.5 * (3 * f2 - 2 * f);
+            double h = 0.0, b = 0.0, wsum = 0.0;
+            std::vector<double> sample;
+            const int kstep = scale_pass ? 4 : 1;
+            for (int j = 0; j < nt; ++j) {
+                const double* ar = actual.row(j).data();
+                const double* pr = pad.data() + static_cast<size_t>(j) * w;
+                for (int k = 0; k < np; k += kstep) {
+                    const double a = ar[k];
+                    int base = k + i0;  // padded index of pan k + i0 - 1
+                    if (base >= np) base -= np;
+                    const double* sp = pr + base + 1;
+                    const double s0 = sp[0], s1 = sp[1], s2 = sp[2], s3 = sp[3];
+                    const double pred = c0 * s0 + c1 * s1 + c2 * s2 + c3 * s3;
+                    if (!std::isfinite(pred) || !std::isfinite(a)) continue;
+                    const double lo = std::min(std::min(s0, s1), std::min(s2, s3));
+                    const double hi = std::max(std::max(s0, s1), std::max(s2, s3));
+                    if (hi - lo > 0.05 * lo + 0.05) continue;
+                    const double r = pred - a;
+                    if (scale_pass) {
+                        sample.push_back(std::abs(r));
+                        continue;
+                    }
+                    const double g = d0 * s0 + d1 * s1 + d2 * s2 + d3 * s3;
+                    const double wt = std::abs(r) <= huber ? 1.0 : huber / std::abs(r);
+                    h += wt * g * g;
+                    b += wt * g * r;
+                    wsum += wt;
+                }
+            }
+            if (scale_pass) {
+                if (sample.size() < 3) break;
+                huber = std::max(1e-4, 3.0 * 1.4826 * Median(sample));
+                continue;
+            }
+            if (h <= 0.0) break;
+            // d/dx of the noise term 0.5 sigma^2 S(f) per cell; the noise in the slopes g inflates
+            // h by sigma^2 sum(d_i^2) per cell, which would only shorten the steps.
+            b -= noise_var * wsum * (c0 * d0 + c1 * d1 + c2 * d2 + c3 * d3);
+            h = std::max(0.25 * h, h - noise_var * wsum * (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3));
+            const double dx = std::clamp(-b / h, -0.5, 0.5);
+            x += dx;
+            if (std::abs(x - out.shift) > 1.5) x = out.shift + (x > out.shift ? 1.5 : -1.5);
+            if (std::abs(dx) < 1e-3) break;
+        }
+    }
+    out.dalpha = WrapPi(x * grid.pan_step());
+    return out;
+}
+
+TranslationResult TranslationOffset(const BubbleGrid& grid, const Surface& before,
+                                    const Surface& after, const TranslationParams& params) {
+    CheckShape(grid, before, "TranslationOffset", "before");
+    CheckShape(grid, after, "TranslationOffset", "after");
+    if (!(params.pan_window >= 0.0 && params.pan_window < M_PI / 2))
+        throw std::invalid_argument("TranslationOffset: params.pan_window must lie in [0, pi/2)");
+    if (!(params.tilt_window >= 0.0))
+        throw std::invalid_argument("TranslationOffset: params.tilt_window must be >= 0");
+    if (!std::isfinite(params.motion_pan))
+        throw std::invalid_argument("TranslationOffset: params.motion_pan must be finite");
+    std::vector<double> est;
+    const double eps = 1e-9;
+    // Ahead (sign +1) and, if asked, behind (sign -1, where ranges grow by the same amount).
+    for (int way = 0; way < (params.both_ways ? 2 : 1); ++way) {
+        const double sign = way == 0 ? 1.0 : -1.0;
+        const double centre = params.motion_pan + (way == 0 ? 0.0 : M_PI);
+        for (int j = 0; j < grid.n_tilt(); ++j) {
+            const double t = grid.tilt(j);
+            if (std::abs(t) > params.tilt_window + eps) continue;
+            for (int k = 0; k < grid.n_pan(); ++k) {
+                const double dp = WrapPi(grid.pan(k) - centre);
+                if (std::abs(dp) > params.pan_window + eps) continue;
+                const double r1 = before(j, k), r2 = after(j, k);
+                if (!std::isfinite(r1) || !std::isfinite(r2)) continue;
+                // (3.11) delta c' = rho(b, t) - rho(b', t + dt), horizontal, along the motion.
+                est.push_back(sign * (r1 - r2) * std::cos(t) * std::cos(dp));
+            }
+        }
+    }
+    TranslationResult out;
+    out.used = static_cast<int>(est.size());
+    if (est.empty()) {
+        out.distance = out.spread = kNaN;
+        return out;
+    }
+    out.distance = Median(est);
+    for (double& e : est) e = std::abs(e - out.distance);
+    out.spread = Median(est);
+    return out;
+}
+
+Surface PredictBubble(const BubbleGrid& grid, const Surface& ranges, const Pose2& motion) {
+    CheckShape(grid, ranges, "PredictBubble", "ranges");
+    if (!std::isfinite(motion.x) || !std::isfinite(motion.y) || !std::isfinite(motion.alpha))
+        throw std::invalid_argument("PredictBubble: motion must be finite");
+    const int nt = grid.n_tilt(), np = grid.n_pan();
+    Surface out = Surface::Constant(nt, np, kNaN);
+    const double c = std::cos(motion.alpha), s = std::sin(motion.alpha);
+    // (3.5)-(3.7): o' = d_{b->b'}(o), nearest return per cell.
+    for (int j = 0; j < nt; ++j) {
+        for (int k = 0; k < np; ++k) {
+            const double r = ranges(j, k);
+            if (!std::isfinite(r)) continue;
+            const Eigen::Vector3d p = r * grid.direction(j, k);
+            const double dx = p.x() - motion.x, dy = p.y() - motion.y;
+            const double x = c * dx + s * dy, y = -s * dx + c * dy, z = p.z();
+            int jj, kk;
+            if (!Project(grid, x, y, z, jj, kk)) continue;
+            const double rr = std::sqrt(x * x + y * y + z * z);
+            double& cell = out(jj, kk);
+            if (std::isnan(cell) || rr < cell) cell = rr;
+        }
+    }
+    // Open space stays open: a direction at infinity only turns with the robot.
+    for (int j = 0; j < nt; ++j) {
+        for (int k = 0; k < np; ++k) {
+            if (!std::isinf(ranges(j, k))) continue;
+            const int kk =
+                Mod(k - static_cast<int>(std::lround(motion.alpha / grid.pan_step())), np);
+            if (std::isnan(out(j, kk))) out(j, kk) = kInf;
+        }
+    }
+    return out;
+}
+
+AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surface& current,
+                  const Pose2& initial, const AlignParams& params) {
+    CheckShape(grid, reference, "Align", "reference");
+    CheckShape(grid, current, "Align", "current");
+    if (params.max_iterations < 1)
+        throw std::invalid_argument("Align: params.max_iterations must be >= 1");
+    if (!(params.max_correspondence > 0.0))
+        throw std::invalid_argument("Align: params.max_correspondence must be > 0");
+    if (!(params.huber > 0.0)) throw std::invalid_argument("Align: params.huber must be > 0");
+    if (params.stride < 1) throw std::invalid_argument("Align: params.stride must be >= 1");
+    if (!std::isfinite(initial.x) || !std::isfinite(initial.y) || !std::isfinite(initial.alpha))
+        throw std::invalid_argument("Align: initial must be finite");
+    const int nt = grid.n_tilt(), np = grid.n_pan();
+
+    const GridCloud ref = MakeCloud(grid, reference, params);
+    const GridCloud cur = MakeCloud(grid, current, params);
+    // The current bubble's cells with a normal, every stride-th in pan and tilt.
+    std::vector<int> cp;
+    for (int j = 0; j < nt; j += params.stride)
+        for (int k = 0; k < np; k += params.stride)
+            if (cur.valid[j * np + k]) cp.push_back(j * np + k);
+    if (cp.size() < 3)
+        throw std::invalid_argument("Align: current has fewer than 3 cells with a surface normal");
+    const double min_dot = std::cos(params.max_normal_angle);
+
+    AlignResult out;
+    Eigen::Vector3d x(initial.x, initial.y, initial.alpha);
+    // Coarse start along the direction of motion from the range difference ahead (3.9-3.11),
+    // on the current bubble turned back by the odometry heading.
+    const double travel = std::hypot(initial.x, initial.y);
+    if (params.prealign && travel > 0.0) {
+        const int sh = static_cast<int>(std::lround(initial.alpha / grid.pan_step()));
+        Surface turned(nt, np);
+        for (int k = 0; k < np; ++k) turned.col(k) = current.col(Mod(k - sh, np));
+        TranslationParams tp;
+        tp.motion_pan = std::atan2(initial.y, initial.x);
+        const TranslationResult t = TranslationOffset(grid, reference, turned, tp);
+        out.prealigned = std::isfinite(t.distance) && t.used >= 5 &&
+                         std::abs(t.distance - travel) < 0.5 * travel + params.max_correspondence;
+        if (out.prealigned) {
+            x[0] = t.distance * std::cos(tp.motion_pan);
+            x[1] = t.distance * std::sin(tp.motion_pan);
+        }
+    }
+    double gate = std::max(params.max_correspondence,
+                           out.prealigned ? 0.0 : params.initial_gate_fraction * travel);
+    // Kernel scale: starts wide enough for the initial error and shrinks with the gate.
+    double scale = std::max(params.huber, 0.25 * gate);
+    for (int it = 0; it < params.max_iterations; ++it) {
+        const double c = std::cos(x[2]), s = std::sin(x[2]);
+        Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+        Eigen::Vector3d b = Eigen::Vector3d::Zero();
+        double sse = 0.0;
+        int n = 0;
+        for (const int ci : cp) {
+            const Eigen::Vector3d& p = cur.points[ci];
+            const Eigen::Vector3d q(c * p.x() - s * p.y() + x[0], s * p.x() + c * p.y() + x[1],
+                                    p.z());
+            int j, k;
+            if (!Project(grid, q.x(), q.y(), q.z(), j, k)) continue;
+            const int idx = j * np + k;
+            if (!ref.valid[idx]) continue;
+            const Eigen::Vector3d d = q - ref.points[idx];
+            if (d.squaredNorm() > gate * gate) continue;
+            const Eigen::Vector3d& nn = ref.normals[idx];
+            // Projective association check (as in KinectFusion): the surfaces must face alike.
+            const Eigen::Vector3d& m = cur.normals[ci];
+            const double dot = nn.x() * (c * m.x() - s * m.y()) + nn.y() * (s * m.x() + c * m.y()) +
+                               nn.z() * m.z();
+            if (std::abs(dot) < min_dot) continue;
+            const double e = nn.dot(d);
+            const Eigen::Vector3d jac(
+                nn.x(), nn.y(),
+                nn.x() * (-s * p.x() - c * p.y()) + nn.y() * (c * p.x() - s * p.y()));
+            // Geman-McClure weight: outliers (wrong associations at surface edges) fade out.
+            const double u = e / scale;
+            const double w = 1.0 / ((1.0 + u * u) * (1.0 + u * u));
+            h += w * jac * jac.transpose();
+            b += w * e * jac;
+            sse += e * e;
+            ++n;
+        }
+        out.iterations = it + 1;
+        out.correspondences = n;
+        if (n < 3) break;
+        out.rmse = std::sqrt(sse / n);
+        h.diagonal().array() += 1e-9 * (1.0 + h.trace());
+        Eigen::Vector3d dx = -h.ldlt().solve(b);
+        // Trust region: no step longer than the gate, no turn above 0.1 rad.
+        const double step = std::hypot(dx[0], dx[1]);
+        if (step > 0.5 * gate) dx.head<2>() *= 0.5 * gate / step;
+        dx[2] = std::clamp(dx[2], -0.1, 0.1);
+        x += dx;
+        const bool small = std::hypot(dx[0], dx[1]) < params.translation_tolerance &&
+                           std::abs(dx[2]) < params.rotation_tolerance;
+        if (small && gate <= params.max_correspondence && scale <= params.huber) {
+            out.converged = true;
+            break;
+        }
+        gate = std::max(params.max_correspondence, 0.5 * gate);
+        scale = std::max(params.huber, 0.5 * scale);
+    }
+    out.motion = Pose2{x[0], x[1], WrapPi(x[2])};
+    return out;
+}
+
+Eigen::Vector3d SlopePositionUpdate(const Eigen::Vector3d& c, const Eigen::Vector2d& step,
+                                    double theta, double lambda1, SlopeModel model) {
+    if (!c.allFinite() || !step.allFinite())
+        throw std::invalid_argument("SlopePositionUpdate: c and step must be finite");
+    if (!(std::abs(theta) < M_PI / 2))
+        throw std::invalid_argument("SlopePositionUpdate: theta must lie in (-pi/2, pi/2)");
+    if (!(lambda1 >= 0.0))
+        throw std::invalid_argument("SlopePositionUpdate: lambda1 must be >= 0 (may be +inf)");
+    const double len = step.norm();
+    if (len < lambda1 || len == 0.0) return c + Eigen::Vector3d(step.x(), step.y(), 0.0);
+    const Eigen::Vector2d u = step / len;
+    const double on_slope = len - lambda1;
+    Eigen::Vector3d out = c;
+    if (model == SlopeModel::kPhysical) {
+        out.head<2>() += (lambda1 + on_slope * std::cos(theta)) * u;
+        out.z() += on_slope * std::sin(theta);
+    } else {
+        Eigen::Matrix2d r;
+        r << std::cos(theta), -std::sin(theta), std::sin(theta), std::cos(theta);
+        out.head<2>() += lambda1 * u + r * (step - lambda1 * u);
+    }
+    return out;
+}
+
+}  // namespace bubble

@@ -1,0 +1,272 @@
+"""Pose correction in bubble space (thesis 3.3).
+
+The robot knows how it planned to move; it compares the bubble it expected with the one it got.
+
+- :func:`heading_offset` (3.8): the rotation minimising the squared bubble difference, found as a
+  circular cross-correlation over pan (DFT in the C++ core) and refined below one pan step.
+- :func:`translation_offset` (3.9-3.11): the range difference ahead, as the median over a window
+  of pans and tilts around the direction of motion instead of one cell.
+- :func:`predict_bubble` (3.5-3.7): the previous bubble seen from the planned pose.
+- :func:`align`: ICP-like planar alignment (dx, dy, dalpha) by projective association on the
+  bubble grid (each point of the current bubble is looked up in the reference bubble's cell it
+  projects to) and point-to-plane Gauss-Newton, started from odometry.
+- :func:`slope_position_update` (3.3.3): physical form (horizontal motion shortened by cos(theta)
+  past lambda1, height tracked) or the thesis' R(theta) form.
+
+Bubbles are :class:`bubble_explore.Bubble` objects, or ``(n_tilt, n_pan)`` range arrays with
+``grid=``. NaN and +inf cells carry no range to compare and are left out of every comparison.
+Motions are (dx, dy, dalpha): the new pose in the frame of the previous one (metres, radians).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bubble_explore import _core
+from bubble_explore.directions import _core_grid
+
+__all__ = [
+    "HeadingOffset",
+    "TranslationOffset",
+    "AlignParams",
+    "AlignResult",
+    "heading_offset",
+    "translation_offset",
+    "predict_bubble",
+    "align",
+    "compose",
+    "slope_position_update",
+]
+
+
+@dataclass(frozen=True)
+class HeadingOffset:
+    """``actual(f1) ~ expected(f1 + dalpha)``: the robot turned dalpha more than expected."""
+
+    dalpha: float
+    shift: int
+    cost: float
+    costs: np.ndarray
+    overlap: int
+
+
+@dataclass(frozen=True)
+class TranslationOffset:
+    distance: float  # metres moved along motion_pan (NaN when no cell pair was usable)
+    spread: float  # median absolute deviation of the per-cell estimates
+    used: int
+
+
+@dataclass
+class AlignParams:
+    max_iterations: int = 30
+    max_correspondence: float = 0.3
+    initial_gate_fraction: float = 0.25
+    huber: float = 0.05
+    stride: int = 2
+    normal_span: int = 2
+    max_normal_z: float = 0.7
+    max_normal_angle: float = math.radians(30.0)
+    prealign: bool = True
+
+
+@dataclass(frozen=True)
+class AlignResult:
+    dx: float
+    dy: float
+    dalpha: float
+    iterations: int
+    correspondences: int
+    rmse: float
+    converged: bool
+    prealigned: bool
+
+    @property
+    def motion(self) -> tuple[float, float, float]:
+        return (self.dx, self.dy, self.dalpha)
+
+
+def _pair(a, b, grid, names):
+    """(core grid, ranges a, ranges b, python grid or None) for two bubbles on one grid."""
+    arrays = []
+    grids = []
+    for value, name in zip((a, b), names):
+        if grid is None:
+            if not (hasattr(value, "ranges") and hasattr(value, "grid")):
+                raise TypeError(
+                    f"{name} must be a Bubble (with .ranges and .grid) or a ranges array with grid="
+                )
+            grids.append(value.grid)
+            value = value.ranges
+        arrays.append(_ranges(value, name))
+    if grid is None:
+        g0, g1 = (_core_grid(g) for g in grids)
+        if not (
+            g0.n_pan == g1.n_pan
+            and g0.n_tilt == g1.n_tilt
+            and g0.tilt_min == g1.tilt_min
+            and g0.tilt_max == g1.tilt_max
+        ):
+            raise ValueError(f"{names[0]} and {names[1]} must be on the same BubbleGrid")
+        g = g0
+        pygrid = grids[0]
+    else:
+        g = _core_grid(grid)
+        pygrid = grid
+    for arr, name in zip(arrays, names):
+        if arr.shape != (g.n_tilt, g.n_pan):
+            raise ValueError(
+                f"{name} must have shape (n_tilt, n_pan) = ({g.n_tilt}, {g.n_pan}), got {arr.shape}"
+            )
+    return g, arrays[0], arrays[1], pygrid
+
+
+def _ranges(value, name):
+    arr = np.asarray(value)
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"{name} must be a real (float) array, got dtype {arr.dtype}")
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D (n_tilt, n_pan) array, got shape {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _motion(value, name) -> tuple[float, float, float]:
+    try:
+        m = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be 3 numbers (dx, dy, dalpha), got {value!r}") from None
+    if m.shape != (3,) or not np.all(np.isfinite(m)):
+        raise ValueError(f"{name} must be 3 finite numbers (dx, dy, dalpha), got {value!r}")
+    return float(m[0]), float(m[1]), float(m[2])
+
+
+def heading_offset(
+    expected, actual, *, grid=None, refine: bool = True, refine_iterations: int = 10,
+    min_overlap: float = 0.2, coarse_rows: int = 12,
+) -> HeadingOffset:  # fmt: skip
+    """Rotation (3.8) that maps ``expected`` onto ``actual``: ``actual(f1) = expected(f1 +
+    dalpha)``, i.e. ``actual ~ expected.rotated(dalpha)``. Refined below one pan step unless
+    ``refine=False``. Raises ValueError for mismatched grids or bubbles with no finite cell."""
+    g, e, a, _ = _pair(expected, actual, grid, ("expected", "actual"))
+    r = _core._heading_offset(
+        g, e, a, bool(refine), int(refine_iterations), float(min_overlap), int(coarse_rows)
+    )
+    return HeadingOffset(r["dalpha"], r["shift"], r["cost"], r["costs"], r["overlap"])
+
+
+def translation_offset(
+    before, after, *, grid=None, motion_pan: float = 0.0,
+    pan_window: float = math.radians(1.0), tilt_window: float = math.radians(3.0),
+    both_ways: bool = True,
+) -> TranslationOffset:  # fmt: skip
+    """Distance moved along ``motion_pan`` between two bubbles with the same heading
+    (3.9-3.11): the median over the window of ``(rho_before - rho_after) cos(f2) cos(f1 -
+    motion_pan)``, and with ``both_ways`` also over the window behind, where ranges grow by the
+    distance moved. ``before`` is usually the heading-corrected previous bubble."""
+    g, b, a, _ = _pair(before, after, grid, ("before", "after"))
+    d, s, n = _core._translation_offset(
+        g, b, a, float(motion_pan), float(pan_window), float(tilt_window), bool(both_ways)
+    )
+    return TranslationOffset(d, s, n)
+
+
+def compose(pose, motion) -> tuple[float, float, float]:
+    """World pose after ``motion`` (dx, dy, dalpha in the frame of ``pose``)."""
+    x, y, a = _motion(pose, "pose")
+    dx, dy, da = _motion(motion, "motion")
+    c, s = math.cos(a), math.sin(a)
+    return (x + c * dx - s * dy, y + s * dx + c * dy, math.remainder(a + da, 2 * math.pi))
+
+
+def predict_bubble(previous, motion, *, grid=None):
+    """The expected bubble after the planned ``motion`` (3.5-3.7): every finite cell of
+    ``previous`` moved to the cell it is seen in from the new pose (nearest return kept), open
+    space (+inf) turned with the robot, cells nothing lands on NaN. Returns a Bubble (with the
+    composed pose) for a Bubble, else an array."""
+    dx, dy, da = _motion(motion, "motion")
+    if grid is None:
+        if not (hasattr(previous, "ranges") and hasattr(previous, "grid")):
+            raise TypeError("previous must be a Bubble or a ranges array with grid=")
+        g = _core_grid(previous.grid)
+        r = _ranges(previous.ranges, "previous")
+    else:
+        g = _core_grid(grid)
+        r = _ranges(previous, "previous")
+    if r.shape != (g.n_tilt, g.n_pan):
+        raise ValueError(
+            f"previous must have shape (n_tilt, n_pan) = ({g.n_tilt}, {g.n_pan}), got {r.shape}"
+        )
+    out = _core._predict_bubble(g, r, dx, dy, da)
+    if grid is not None:
+        return out
+    from bubble_explore.bubble import Bubble
+
+    pose = getattr(previous, "pose", (0.0, 0.0, 0.0))
+    return Bubble.from_ranges(out, previous.grid, pose=compose(pose, (dx, dy, da)))
+
+
+def align(
+    expected, actual, initial=(0.0, 0.0, 0.0), *, grid=None, params: AlignParams | None = None
+) -> AlignResult:
+    """Planar motion (dx, dy, dalpha) of ``actual``'s pose in ``expected``'s frame, ICP-like from
+    ``initial`` (odometry). Both bubbles from a sensor at the same height on a level base."""
+    params = AlignParams() if params is None else params
+    if not isinstance(params, AlignParams):
+        raise TypeError(f"params must be an AlignParams, got {type(params).__name__}")
+    g, e, a, _ = _pair(expected, actual, grid, ("expected", "actual"))
+    x, y, al = _motion(initial, "initial")
+    r = _core._align(
+        g, e, a, x, y, al, int(params.max_iterations), float(params.max_correspondence),
+        float(params.initial_gate_fraction), float(params.huber), int(params.stride),
+        int(params.normal_span), float(params.max_normal_z), float(params.max_normal_angle),
+        bool(params.prealign),
+    )  # fmt: skip
+    dx, dy, da = r["motion"]
+    return AlignResult(
+        dx,
+        dy,
+        da,
+        r["iterations"],
+        r["correspondences"],
+        r["rmse"],
+        r["converged"],
+        r["prealigned"],
+    )
+
+
+_MODELS = {"physical": 0, "thesis": 1}
+
+
+def slope_position_update(c, step, slope, model: str = "physical") -> np.ndarray:
+    """Position after a step onto a ramp or incline (3.3.3).
+
+    ``c``: (x, y) or (x, y, z); ``step``: planned displacement (dx, dy) along the ground;
+    ``slope``: (theta, lambda1) or an object with ``theta`` and ``lambda1`` (the terrain slope
+    map's entry for the direction of motion): slope angle (rad, > 0 uphill) starting lambda1
+    metres ahead. ``model="physical"``: horizontal motion shortened by cos(theta) past lambda1 and
+    height raised by sin(theta) per metre on the slope. ``model="thesis"``:
+    ``c + lambda1 u + R(theta) (dc - lambda1 u)``, height unchanged. Returns an array shaped like
+    ``c``."""
+    if model not in _MODELS:
+        raise ValueError(f"model must be one of {sorted(_MODELS)}, got {model!r}")
+    cc = np.asarray(c, dtype=np.float64).reshape(-1)
+    if cc.shape not in ((2,), (3,)):
+        raise ValueError(f"c must be (x, y) or (x, y, z), got shape {cc.shape}")
+    st = np.asarray(step, dtype=np.float64).reshape(-1)
+    if st.shape != (2,):
+        raise ValueError(f"step must be (dx, dy), got shape {st.shape}")
+    if hasattr(slope, "theta") and hasattr(slope, "lambda1"):
+        theta, lam = slope.theta, slope.lambda1
+    else:
+        try:
+            theta, lam = slope
+        except (TypeError, ValueError):
+            raise TypeError(
+                "slope must be (theta, lambda1) or have .theta and .lambda1 attributes"
+            ) from None
+    c3 = np.append(cc, 0.0) if cc.size == 2 else cc
+    out = _core._slope_position_update(c3, st, float(theta), float(lam), _MODELS[model])
+    return np.asarray(out)[: cc.size]

@@ -1,0 +1,187 @@
+// Pose correction (thesis 3.3) on analytic bubbles: a polygonal room with vertical walls and a
+// floor, ranges in closed form from any pose.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "bubble/alignment.hpp"
+
+namespace {
+
+using namespace bubble;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kDeg = M_PI / 180.0;
+
+// An irregular room (counter-clockwise polygon, metres) with a pillar, walls 2.5 m high.
+const std::vector<Eigen::Vector2d> kRoom = {{-4, -3}, {6, -3.5}, {7, 1},
+                                            {3, 4},   {-2, 3.5}, {-5, 0}};
+const std::vector<Eigen::Vector2d> kPillar = {{1, 1}, {1.6, 1}, {1.6, 1.5}, {1, 1.5}};
+
+double RayPolygon(const Eigen::Vector2d& o, const Eigen::Vector2d& u,
+                  const std::vector<Eigen::Vector2d>& poly) {
+    double best = kInf;
+    for (size_t i = 0; i < poly.size(); ++i) {
+        const Eigen::Vector2d a = poly[i], b = poly[(i + 1) % poly.size()];
+        const Eigen::Vector2d e = b - a;
+        const double den = u.x() * e.y() - u.y() * e.x();
+        if (std::abs(den) < 1e-15) continue;
+        const Eigen::Vector2d w = a - o;
+        const double t = (w.x() * e.y() - w.y() * e.x()) / den;
+        const double s = (w.x() * u.y() - w.y() * u.x()) / den;
+        if (t > 1e-9 && s >= 0 && s <= 1) best = std::min(best, t);
+    }
+    return best;
+}
+
+// Sensor h = 0.6 m above the floor at pose (x, y, alpha).
+Surface Render(const BubbleGrid& g, const Pose2& pose, double noise = 0.0, int seed = 0) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> n(0.0, noise);
+    const double h = 0.6, top = 2.5 - h;
+    Surface r(g.n_tilt(), g.n_pan());
+    for (int k = 0; k < g.n_pan(); ++k) {
+        const double a = pose.alpha + g.pan(k);
+        const Eigen::Vector2d o(pose.x, pose.y), u(std::cos(a), std::sin(a));
+        const double d = std::min(RayPolygon(o, u, kRoom), RayPolygon(o, u, kPillar));
+        for (int j = 0; j < g.n_tilt(); ++j) {
+            const double t = g.tilt(j);
+            double range = d * std::tan(t) > top ? kInf : d / std::cos(t);
+            if (t < 0) range = std::min(range, h / std::sin(-t));
+            r(j, k) = std::isfinite(range) && noise > 0 ? range + n(rng) : range;
+        }
+    }
+    return r;
+}
+
+BubbleGrid Grid() { return BubbleGrid(720, -30 * kDeg, 20 * kDeg, 26); }
+
+TEST(Heading, WholeStepsAreExact) {
+    const BubbleGrid g = Grid();
+    const Surface e = Render(g, {0.3, -0.2, 0.4});
+    for (int k : {0, 1, 17, 360, 719}) {
+        const Surface a = Render(g, {0.3, -0.2, 0.4 + k * g.pan_step()});
+        const HeadingResult h = HeadingOffset(g, e, a);
+        EXPECT_EQ(h.shift, k);
+        EXPECT_NEAR(std::remainder(h.dalpha - k * g.pan_step(), 2 * M_PI), 0.0,
+                    1e-3 * g.pan_step());
+    }
+}
+
+TEST(Heading, SubStepRotationRecovered) {
+    const BubbleGrid g = Grid();
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(-0.6, 0.6);
+    const Surface e = Render(g, {0.5, 0.5, 0.1}, 0.01, 1);
+    std::vector<double> err;
+    for (int i = 0; i < 12; ++i) {
+        const double d = u(rng);
+        const Surface a = Render(g, {0.5, 0.5, 0.1 + d}, 0.01, 10 + i);
+        err.push_back(std::abs(HeadingOffset(g, e, a).dalpha - d));
+        HeadingParams coarse;
+        coarse.refine = false;
+        EXPECT_LE(std::abs(HeadingOffset(g, e, a, coarse).dalpha - d), 0.5 * g.pan_step() + 1e-9);
+    }
+    std::sort(err.begin(), err.end());
+    EXPECT_LT(err[err.size() / 2], 0.05 * g.pan_step());  // median below 1/20 step
+}
+
+TEST(Translation, RangeAheadGivesTheDistance) {
+    const BubbleGrid g = Grid();
+    const Surface before = Render(g, {-1.0, 0.0, 0.05});
+    for (double d : {0.3, 1.0, 2.5}) {
+        const Surface after = Render(g, {-1.0 + d * std::cos(0.05), d * std::sin(0.05), 0.05});
+        const TranslationResult t = TranslationOffset(g, before, after);
+        EXPECT_GT(t.used, 10);
+        EXPECT_NEAR(t.distance, d, 2e-3);
+    }
+}
+
+TEST(Predict, RotationIsAColumnRoll) {
+    const BubbleGrid g = Grid();
+    const Surface r = Render(g, {0.0, 0.0, 0.0});
+    const Surface p = PredictBubble(g, r, {0.0, 0.0, 10 * g.pan_step()});
+    const Surface a = Render(g, {0.0, 0.0, 10 * g.pan_step()});
+    int agree = 0, total = 0;
+    for (int j = 0; j < g.n_tilt(); ++j)
+        for (int k = 0; k < g.n_pan(); ++k) {
+            if (std::isnan(p(j, k))) continue;
+            ++total;
+            agree +=
+                (std::isinf(a(j, k)) && std::isinf(p(j, k))) || std::abs(a(j, k) - p(j, k)) < 1e-6;
+        }
+    EXPECT_GT(total, g.n_tilt() * g.n_pan() * 9 / 10);
+    EXPECT_GT(agree, total * 99 / 100);
+}
+
+TEST(Predict, TranslationMatchesTheNewView) {
+    const BubbleGrid g = Grid();
+    const Pose2 motion{0.8, 0.3, 0.2};
+    const Surface p = PredictBubble(g, Render(g, {0, 0, 0}), motion);
+    const Surface a = Render(g, motion);
+    std::vector<double> diff;
+    for (int j = 0; j < g.n_tilt(); ++j)
+        for (int k = 0; k < g.n_pan(); ++k)
+            if (std::isfinite(p(j, k)) && std::isfinite(a(j, k)))
+                diff.push_back(std::abs(p(j, k) - a(j, k)) / a(j, k));
+    ASSERT_GT(diff.size(), 1000u);
+    std::sort(diff.begin(), diff.end());
+    EXPECT_LT(diff[diff.size() / 2], 0.01);  // median relative difference under 1 %
+}
+
+TEST(Align, RecoversPlanarMotionFromOdometry) {
+    const BubbleGrid g = Grid();
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    const Surface ref = Render(g, {0.0, 0.0, 0.0}, 0.005, 1);
+    for (int i = 0; i < 6; ++i) {
+        const Pose2 truth{1.5 * u(rng), 1.0 * u(rng), 0.3 * u(rng)};
+        const Surface cur = Render(g, truth, 0.005, 100 + i);
+        const Pose2 odom{truth.x * 1.1 + 0.05, truth.y * 0.9 - 0.05, truth.alpha + 0.03};
+        const AlignResult r = Align(g, ref, cur, odom);
+        EXPECT_NEAR(r.motion.x, truth.x, 0.01) << i;
+        EXPECT_NEAR(r.motion.y, truth.y, 0.01) << i;
+        EXPECT_NEAR(r.motion.alpha, truth.alpha, 0.1 * kDeg) << i;
+    }
+}
+
+TEST(Slope, PhysicalAndThesisForms) {
+    const Eigen::Vector3d c(1.0, 2.0, 0.5);
+    const Eigen::Vector2d step(3.0, 4.0);  // 5 m along (0.6, 0.8)
+    const double theta = 20 * kDeg, lambda1 = 2.0;
+    // Before the slope: plain addition in both forms.
+    for (auto m : {SlopeModel::kPhysical, SlopeModel::kThesis}) {
+        const Eigen::Vector3d p = SlopePositionUpdate(c, step, theta, 6.0, m);
+        EXPECT_TRUE(p.isApprox(Eigen::Vector3d(4.0, 6.0, 0.5)));
+    }
+    const Eigen::Vector3d phys = SlopePositionUpdate(c, step, theta, lambda1);
+    const double horiz = 2.0 + 3.0 * std::cos(theta);
+    EXPECT_TRUE(phys.isApprox(
+        Eigen::Vector3d(1 + 0.6 * horiz, 2 + 0.8 * horiz, 0.5 + 3.0 * std::sin(theta))));
+    const Eigen::Vector3d th = SlopePositionUpdate(c, step, theta, lambda1, SlopeModel::kThesis);
+    const Eigen::Vector2d rest(0.6 * 3.0, 0.8 * 3.0);
+    const Eigen::Vector2d rot(std::cos(theta) * rest.x() - std::sin(theta) * rest.y(),
+                              std::sin(theta) * rest.x() + std::cos(theta) * rest.y());
+    EXPECT_TRUE(th.head<2>().isApprox(Eigen::Vector2d(1 + 1.2, 2 + 1.6) + rot));
+    EXPECT_DOUBLE_EQ(th.z(), 0.5);
+    EXPECT_THROW(SlopePositionUpdate(c, step, 2.0, 1.0), std::invalid_argument);
+    EXPECT_THROW(SlopePositionUpdate(c, step, 0.1, -1.0), std::invalid_argument);
+}
+
+TEST(Alignment, BadInputRaises) {
+    const BubbleGrid g = Grid();
+    const Surface r = Render(g, {0, 0, 0});
+    EXPECT_THROW(HeadingOffset(g, r, Surface::Zero(3, 3)), std::invalid_argument);
+    const Surface nan = Surface::Constant(g.n_tilt(), g.n_pan(), std::nan(""));
+    EXPECT_THROW(HeadingOffset(g, r, nan), std::invalid_argument);
+    EXPECT_THROW(Align(g, r, nan, {}), std::invalid_argument);
+    EXPECT_THROW(TranslationOffset(g, r, Surface::Zero(2, 2)), std::invalid_argument);
+    EXPECT_THROW(PredictBubble(g, r, {std::nan(""), 0, 0}), std::invalid_argument);
+    AlignParams bad;
+    bad.stride = 0;
+    EXPECT_THROW(Align(g, r, r, {}, bad), std::invalid_argument);
+}
+
+}  // namespace
