@@ -710,18 +710,20 @@ def reconstruct(compact, grid, sensor_height: float):
 def compact_error(bubble, slopes: SlopeMap, *, grid=None) -> dict:
     """How well the compact form (2 N1 numbers) reproduces the bubble's measured elevations.
 
-    Compares, cell by cell, delta z reconstructed from (theta, lambda1) alone against the
-    measured point heights ``h + rho sin f2`` (the 3 N1 N2 form), for downward cells where both
-    exist. Returns :func:`elevation_error`'s numbers plus ``n_numbers_compact`` and
-    ``n_numbers_full``."""
+    Rebuilds delta z from (theta, lambda1) alone, ``tan(theta) max(0, d - lambda1)``, at each
+    downward bubble point's horizontal distance d, and compares it with the point's measured
+    height ``h + rho sin f2`` (the 3 N1 N2 form). Returns :func:`elevation_error`'s numbers
+    plus ``n_numbers_compact`` and ``n_numbers_full``."""
     ranges, grid, g = _bubble_parts(bubble, grid)
     _check_slopes(slopes, g)
-    _, _, dz_c = reconstruct(slopes.compact(), grid, slopes.sensor_height)
+    theta, lam = slopes.compact()
     em = elevation_map(ranges, slopes, grid=grid)
-    tilts = _tilts(g)
-    down = (tilts < 0.0)[:, None]
-    meas = np.where(down, em.dz_measured, np.nan)
-    out = elevation_error(dz_c, meas)
+    with np.errstate(invalid="ignore"):
+        run = em.dc - np.where(np.isfinite(lam), lam, np.inf)[None, :]
+        dz_c = np.where(run > 0.0, np.tan(theta)[None, :] * run, 0.0)
+    dz_c = np.where(np.isnan(theta)[None, :] | np.isnan(em.dc), np.nan, dz_c)
+    down = (_tilts(g) < 0.0)[:, None]
+    out = elevation_error(dz_c, np.where(down, em.dz_measured, np.nan))
     n_finite = int(np.sum(np.isfinite(ranges)))
     out.update(n_numbers_compact=2 * g[0], n_numbers_full=3 * n_finite)
     return out
@@ -894,4 +896,42 @@ def profile_heights(
         dk = np.concatenate([[0.0], d0[m, k][o]])
         zk = np.concatenate([[0.0], zs[m, k][o]])
         out[:, k] = np.interp(d_query[:, k], dk, zk, right=np.nan)
+    return out
+
+
+def polar_knots(k: int = 8, d_min: float = 1.2, d_max: float = 16.0) -> np.ndarray:
+    """``k`` horizontal distances (m), geometrically spaced from ``d_min`` to ``d_max``: the
+    knots of :func:`polar_heights` (dense near the robot, where the bubble is dense)."""
+    if int(k) < 1 or not 0.0 < d_min < d_max:
+        raise ValueError(f"need k >= 1 and 0 < d_min < d_max, got {k}, {d_min}, {d_max}")
+    return np.geomspace(d_min, d_max, int(k))
+
+
+def polar_heights(elevation: ElevationMap, knots, *, range_noise: float = 0.01) -> np.ndarray:
+    """A compact terrain map of K N1 numbers: each pan's terrain height (from
+    :func:`profile_heights`) at the K horizontal distances ``knots``; ``(K, n_pan)``, NaN where
+    the pan does not reach a knot. :func:`polar_reconstruct` turns it back into delta z."""
+    knots = np.asarray(knots, dtype=float)
+    if knots.ndim != 1 or knots.size == 0 or np.any(np.diff(knots) <= 0) or knots[0] <= 0:
+        raise ValueError("knots must be a non-empty increasing 1-D array of distances > 0 m")
+    q = np.broadcast_to(knots[:, None], (knots.size, elevation.dc.shape[1]))
+    return profile_heights(elevation, q, range_noise=range_noise)
+
+
+def polar_reconstruct(heights, knots, d_query) -> np.ndarray:
+    """delta z at distances ``d_query`` (M, n_pan) from :func:`polar_heights`, linear between
+    the base plane (0 at d = 0) and the knots; NaN beyond a pan's last known knot."""
+    heights = np.asarray(heights, dtype=float)
+    knots = np.asarray(knots, dtype=float)
+    d_query = np.asarray(d_query, dtype=float)
+    if heights.ndim != 2 or heights.shape[0] != knots.size:
+        raise ValueError(f"heights must have shape (len(knots), n_pan), got {heights.shape}")
+    if d_query.ndim != 2 or d_query.shape[1] != heights.shape[1]:
+        raise ValueError(f"d_query must have shape (M, {heights.shape[1]}), got {d_query.shape}")
+    out = np.full(d_query.shape, np.nan)
+    for k in range(heights.shape[1]):
+        m = np.isfinite(heights[:, k])
+        out[:, k] = np.interp(
+            d_query[:, k], np.r_[0.0, knots[m]], np.r_[0.0, heights[m, k]], right=np.nan
+        )
     return out

@@ -253,7 +253,8 @@ def _truth_cells(world, laser, pose):
     return d, p[..., 2] - z0, ground, t
 
 
-ESTIMATORS = ("two_plane", "profile", "two_plane_unlevelled", "profile_unlevelled")
+ESTIMATORS = ("two_plane", "polar8", "profile", "two_plane_unlevelled", "profile_unlevelled")
+POLAR_KNOTS = 8
 
 
 def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01) -> dict:
@@ -277,6 +278,9 @@ def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01
         sm = T.slope_map(r, h, grid=laser.grid, range_noise=max(noise, 1e-3), **att)
         em = T.elevation_map(r, sm, grid=laser.grid)
         suffix = "" if lev else "_unlevelled"
+        if lev:
+            # The compact form (theta, lambda1 per pan) against the bubble's measured heights.
+            out["compact"] = T.compact_error(r, sm, grid=laser.grid)
         for key, (d_true, _, _, _) in (("errors", own), ("errors_fine", truth)):
             dz_star = out["dz_true" if key == "errors" else "dz_true_fine"]
             lam = np.where(np.isfinite(sm.lambda1), sm.lambda1, np.inf)[None, :]
@@ -285,7 +289,11 @@ def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01
                 dz_m = np.where(run > 0, np.tan(sm.theta)[None, :] * run, 0.0)
             dz_m = np.where(sm.kind[None, :] == T.UNKNOWN, np.nan, dz_m)
             dz_p = T.profile_heights(em, d_true, range_noise=noise)
-            for name, dz in (("two_plane", dz_m), ("profile", dz_p)):
+            knots = T.polar_knots(POLAR_KNOTS)
+            dz_k = T.polar_reconstruct(T.polar_heights(em, knots, range_noise=noise), knots, d_true)
+            for name, dz in (("two_plane", dz_m), ("polar8", dz_k), ("profile", dz_p)):
+                if not lev and name == "polar8":
+                    continue
                 out[key][name + suffix] = T.elevation_error(dz, dz_star, z_floor=z_floor)
                 if key == "errors":
                     out["maps"][name + suffix] = dz
@@ -322,6 +330,10 @@ def table_2_3(
                 for key in ("e_dz", "e_dz_ratio", "abs_mean"):
                     row[f"{tag}{est}_{key}"] = float(np.nanmean([x[where][est][key] for x in res]))
                 row[f"{tag}{est}_per_location"] = [float(x[where][est]["e_dz"]) for x in res]
+        for key in ("abs_mean", "e_dz_ratio"):
+            row[f"compact_{key}"] = float(np.nanmean([x["compact"][key] for x in res]))
+        row["compact_numbers"] = res[0]["compact"]["n_numbers_compact"]
+        row["full_numbers"] = float(np.mean([x["compact"]["n_numbers_full"] for x in res]))
         rows.append(row)
     return dict(
         world=world_name,
@@ -391,12 +403,20 @@ def table_2_3_cmd(
             t.add_row(*cells)
         console.print(t)
     console.print(
-        "two_plane: the slope map's two planes per pan (2 N1 numbers, 2.23-2.26); profile: the "
-        "bubble's own levelled heights, smoothed and linear in distance; *_unlevelled: the same "
+        "two_plane: the slope map's two planes per pan (2 N1 numbers, 2.23-2.26); polar8: terrain "
+        "heights at 8 distances per pan (8 N1 numbers); profile: the bubble's own levelled "
+        "heights, denoised along the rays and linear in distance; *_unlevelled: the same "
         "without the robot's pitch and roll. E_dz: the thesis' mean |dz* - dz| / |dz*| over "
         f"true ground points with |dz*| >= {res['z_floor']} m; ratio: sum |dz* - dz| / sum "
         "|dz*|; |err|: mean absolute error (m). Target: at most half the thesis."
     )
+    for r in res["rows"]:
+        console.print(
+            f"compact form at tilt step {r['tilt_step_deg']:g} deg: {r['compact_numbers']} numbers"
+            f" instead of {r['full_numbers']:.0f} (3 N1 N2); delta z rebuilt from it differs from"
+            f" the measured heights by {r['compact_abs_mean']:.4f} m on average (ratio "
+            f"{100 * r['compact_e_dz_ratio']:.1f} %)"
+        )
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"table_2_3_{world}.json").write_text(json.dumps(res, indent=1))
