@@ -8,7 +8,7 @@ as YAML, and ``--config FILE`` reads one back (unknown keys are an error, so typ
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Optional
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -46,8 +46,8 @@ class SensorConfig(_Strict):
 class MapConfig(_Strict):
     """Topological map: node assigner (3.15), pruning (3.3.4), descriptors."""
 
-    tau_p_m: float = Field(
-        2.0, gt=0, description="loop-closure radius of eq. 3.15 (moves are at least 1.05 tau_p)"
+    tau_p_m: Optional[float] = Field(  # noqa: UP045 (pydantic evaluates it on 3.9)
+        None, gt=0, description="loop-closure radius of eq. 3.15; None: 0.4 x the step length"
     )
     prune_angle_deg: float = Field(
         25.0, ge=0, description="a candidate within this angle of a traversed edge is pruned"
@@ -90,11 +90,11 @@ class FrontierConfig(_Strict):
 
     resolution_m: float = Field(0.1, gt=0)
     inflation_m: float = Field(
-        0.6, ge=0, description="obstacle inflation: half the robot width plus a safety margin"
+        0.4, ge=0, description="obstacle inflation: half the robot width plus a safety margin"
     )
     min_frontier_cells: int = Field(8, ge=1)
     max_goals: int = Field(400, ge=1)
-    waypoint_spacing_m: float = Field(1.0, gt=0, description="path is driven in legs this long")
+    waypoint_spacing_m: float = Field(0.5, gt=0, description="path is driven in legs this long")
 
 
 class ExploreConfig(_Strict):
@@ -104,6 +104,11 @@ class ExploreConfig(_Strict):
     map: MapConfig = MapConfig()
     explorer: ExplorerConfig = ExplorerConfig()
     frontier: FrontierConfig = FrontierConfig()
+
+    def tau_p(self) -> float:
+        """tau_p of eq. 3.15 in metres: ``map.tau_p_m``, or 0.4 x ``explorer.step_m``."""
+        t = self.map.tau_p_m
+        return 0.4 * self.explorer.step_m if t is None else float(t)
 
 
 def load_config(source: str | Path | dict | None = None) -> ExploreConfig:

@@ -202,26 +202,52 @@ def default_pose_corrector() -> PoseCorrector:
 # --- geometry helpers
 
 
-def free_range(obs: Observation, pan: float, config: ExploreConfig) -> float:
-    """Horizontal free distance along ``pan`` (robot frame): the nearest obstacle point in a
-    corridor of the robot's width. A point is an obstacle when a horizontal-or-upward ray hits
-    it, or when it stands higher than ``max_step_height`` plus what the steepest climbable slope
-    rises over its distance. +inf when the corridor is clear as far as the bubble sees."""
+def obstacle_mask(obs: Observation, config: ExploreConfig) -> np.ndarray:
+    """(n_tilt, n_pan) bool: returns that are obstacles, not ground the robot can drive on.
+
+    A horizontal-or-upward ray that hits something hits an obstacle. Down a pan column (rows
+    ascending in tilt reach farther on the ground) a return is an obstacle when it rises above
+    a return 1, 3 or 6 rows below it by more than the steepest climbable slope
+    (``max_slope_deg``) allows plus a noise floor of 3 cm, or stands higher than
+    ``max_step_height_m`` above the robot's ground while nearer than 2 m. NaN and +inf cells
+    are never obstacles."""
     robot = config.robot
     r = obs.ranges
-    ok = np.isfinite(r)
-    if not ok.any():
+    finite = np.isfinite(r)
+    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)
+    with np.errstate(invalid="ignore"):
+        dh = np.where(finite, r * np.cos(tilt), np.nan)
+        z = np.where(finite, obs.sensor_height + r * np.sin(tilt), np.nan)
+    obst = finite & (tilt >= -1e-9)
+    obst |= finite & (z > robot.max_step_height_m) & (dh < 2.0)
+    if r.shape[0] > 1:
+        slope = math.tan(math.radians(robot.max_slope_deg))
+        for k in (1, 3, 6):  # short and longer baselines: faces and too-steep slopes
+            if k >= r.shape[0]:
+                break
+            dz = z[k:] - z[:-k]
+            dd = dh[k:] - dh[:-k]
+            with np.errstate(invalid="ignore"):
+                steep = dz > 0.03 + slope * np.maximum(dd, 0.0)
+            obst[k:] |= np.nan_to_num(steep, nan=0.0).astype(bool)
+    return obst
+
+
+def free_range(obs: Observation, pan: float, config: ExploreConfig, obstacles=None) -> float:
+    """Horizontal free distance along ``pan`` (robot frame): the nearest obstacle return (see
+    :func:`obstacle_mask`) in a corridor of the robot's width. +inf when the corridor is clear
+    as far as the bubble sees."""
+    robot = config.robot
+    r = obs.ranges
+    obst = obstacle_mask(obs, config) if obstacles is None else obstacles
+    if not obst.any():
         return math.inf
-    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)[ok]
-    pan_g = np.broadcast_to(obs.pans[None, :], r.shape)[ok]
-    rr = r[ok]
-    dh = rr * np.cos(tilt)
-    z = obs.sensor_height + rr * np.sin(tilt)  # height above the robot's ground
+    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)[obst]
+    pan_g = np.broadcast_to(obs.pans[None, :], r.shape)[obst]
+    dh = r[obst] * np.cos(tilt)
     fwd = dh * np.cos(pan_g - pan)
     lat = dh * np.sin(pan_g - pan)
-    slope = math.tan(math.radians(robot.max_slope_deg))
-    obstacle = (tilt >= -1e-9) | (z > robot.max_step_height_m + np.maximum(fwd, 0.0) * slope)
-    sel = obstacle & (fwd > 0.05) & (np.abs(lat) < 0.5 * robot.width_m)
+    sel = (fwd > 0.05) & (np.abs(lat) < 0.5 * robot.width_m)
     if not sel.any():
         return math.inf
     return float(fwd[sel].min())
@@ -301,7 +327,7 @@ class Explorer:
         self.config = config or ExploreConfig()
         m = self.config.map
         self.map = TopoMap(
-            tau_p=m.tau_p_m,
+            tau_p=self.config.tau_p(),
             use_descriptor=m.use_descriptor,
             descriptor_threshold=m.descriptor_threshold,
             prune_angle=math.radians(m.prune_angle_deg),
@@ -320,6 +346,7 @@ class Explorer:
         self.closures: list = []
         self.decision_s: list = []
         self.update_s: list = []  # on_arrival: directions, descriptor, assignment
+        self.correct_s: list = []  # of which pose correction (3.3)
         self.log: list = []  # one entry per base: estimated and true pose, node, kind
         self._last_obs: Observation | None = None
 
@@ -332,10 +359,11 @@ class Explorer:
         )
         cands = []
         if self.directions is not None:
+            obst = obstacle_mask(obs, cfg)
             for pan, util in self.directions(obs):
                 if util < cfg.explorer.min_utility:
                     continue
-                fr = free_range(obs, pan, cfg)
+                fr = free_range(obs, pan, cfg, obst)
                 cands.append(
                     Candidate(
                         heading=wrap_angle(self.pose[2] + pan),
@@ -496,7 +524,9 @@ class Explorer:
             and self.config.explorer.pose_correction == "align"
             and self._last_obs is not None
         ):
+            t0 = time.perf_counter()
             delta = np.asarray(self.corrector(self._last_obs, obs, odom), dtype=np.float64)
+            self.correct_s.append(time.perf_counter() - t0)
         self.pose = compose(prev_pose, delta)
         src = act.from_node
 
@@ -566,6 +596,7 @@ class Explorer:
             "closures": [c.__dict__ for c in self.closures],
             "decision_s": list(self.decision_s),
             "update_s": list(self.update_s),
+            "correct_s": list(self.correct_s),
         }
 
     def load_state(self, st: dict, tmap: TopoMap) -> None:
@@ -579,6 +610,7 @@ class Explorer:
         self.closures = [ClosureRecord(**c) for c in st["closures"]]
         self.decision_s = list(st["decision_s"])
         self.update_s = list(st.get("update_s", []))
+        self.correct_s = list(st.get("correct_s", []))
 
 
 # --- the pipeline
@@ -751,12 +783,16 @@ def map_metrics(runs: list, world=None, config: ExploreConfig | None = None) -> 
         "path_length_m": float(sum(r.path_length_m for r in runs)),
         "time_s": float(max((r.time_s for r in runs), default=0.0)),
         "failed_moves": int(sum(r.failed_moves for r in runs)),
-        "map_bytes": int(sum(m.nbytes() for m in maps)),
+        "map_bytes": int(sum(m.nbytes(footprints=False) for m in maps)),
+        "map_bytes_with_footprints": int(sum(m.nbytes() for m in maps)),
         "decision_s_mean": float(
             np.mean([t for r in runs for t in r.explorer.decision_s] or [math.nan])
         ),
         "update_s_mean": float(
             np.mean([t for r in runs for t in r.explorer.update_s] or [math.nan])
+        ),
+        "pose_correction_s_mean": float(
+            np.mean([t for r in runs for t in r.explorer.correct_s] or [0.0])
         ),
     }
 

@@ -32,7 +32,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from bubble_explore.config import ExploreConfig
-from bubble_explore.explorer import Observation, wrap_angle
+from bubble_explore.explorer import Observation, obstacle_mask, wrap_angle
 
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100
 
@@ -91,7 +91,6 @@ class OccupancyGrid:
 
     def integrate(self, obs: Observation, pose, config: ExploreConfig) -> None:
         """Fold one bubble seen at ``pose`` (x, y, alpha) into the grid."""
-        robot = config.robot
         x0, y0, a0 = (float(v) for v in pose)
         r = obs.ranges
         n_tilt, n_pan = r.shape
@@ -100,11 +99,7 @@ class OccupancyGrid:
         finite = np.isfinite(r)
         with np.errstate(invalid="ignore"):
             dh = np.where(finite, r * np.cos(tilt), np.nan)
-            z = obs.sensor_height + np.where(finite, r * np.sin(tilt), np.nan)
-        slope = math.tan(math.radians(robot.max_slope_deg))
-        obstacle = finite & (
-            (tilt >= -1e-9) | (z > robot.max_step_height_m + np.nan_to_num(dh) * slope)
-        )
+        obstacle = obstacle_mask(obs, config)
         # ray-trace clearing as costmap_2d does: every ray clears the cells up to its hit
         # (projected to the ground plane); a horizontal-or-upward ray with no return clears to
         # max range; a downward ray with no return tells nothing
@@ -207,6 +202,18 @@ class FrontierExplorer:
     def integrate(self, obs: Observation, odom_pose) -> None:
         p = obs.true_pose if (self.use_true_pose and obs.true_pose is not None) else odom_pose
         self.grid.integrate(obs, p, self.config)
+
+    def mark_blocked(self, pose) -> None:
+        """Cells just ahead of a robot whose motion was stopped become occupied."""
+        x, y, a = (float(v) for v in pose[:3])
+        r = 0.5 * self.config.robot.width_m
+        u, v = np.meshgrid(np.linspace(r, r + 0.3, 3), np.linspace(-r, r, 5))
+        pts = np.stack(
+            [x + u * math.cos(a) - v * math.sin(a), y + u * math.sin(a) + v * math.cos(a)], -1
+        )
+        rr, cc = self.grid.index(pts.reshape(-1, 2))
+        ok = rr >= 0
+        self.grid.cells[rr[ok], cc[ok]] = OCCUPIED
 
     def _inflated(self, occ: np.ndarray) -> np.ndarray:
         rad = int(math.ceil(self.config.frontier.inflation_m / self.grid.res))
@@ -325,6 +332,8 @@ def run_frontier(
             res.time_s += float(m.time_s)
             here = m.true_pose if (use_true_pose and m.true_pose is not None) else odom
             if not m.ok:
+                # what stopped the robot is an obstacle now (a bumper, as a costmap has)
+                fe.mark_blocked(np.asarray(here, dtype=np.float64))
                 ok_all = False
                 break
         if not ok_all or np.hypot(*(np.asarray(here)[:2] - step.goal)) > 1.0:

@@ -100,10 +100,11 @@ class Place:
     def unexplored(self) -> list:
         return [k for k, cand in enumerate(self.candidates) if cand.status == Status.UNEXPLORED]
 
-    def nbytes(self) -> int:
-        """Memory the place needs in the map (arrays + candidates + pose), bytes."""
+    def nbytes(self, footprint: bool = True) -> int:
+        """Memory the place needs in the map (arrays + candidates + pose), bytes; the ground
+        ring kept for the coverage metric counts only with ``footprint``."""
         n = self.pose.nbytes + 4 * 8 * len(self.candidates)
-        for arr in (self.descriptor, self.ranges, self.footprint):
+        for arr in (self.descriptor, self.ranges, self.footprint if footprint else None):
             if arr is not None:
                 n += arr.nbytes
         n += sum(np.asarray(v).nbytes for v in self.slope.values())
@@ -332,9 +333,11 @@ class TopoMap:
         )
         return nx.shortest_path(usable, i, j, weight="length")
 
-    def nbytes(self) -> int:
-        """Map memory: every place's arrays + 5 numbers per edge, bytes."""
-        return sum(p.nbytes() for p in self.places()) + 5 * 8 * self.graph.number_of_edges()
+    def nbytes(self, footprints: bool = True) -> int:
+        """Map memory: every place's arrays + 5 numbers per edge, bytes (``footprints``: with
+        the ground rings kept for the coverage metric)."""
+        edges = 5 * 8 * self.graph.number_of_edges()
+        return sum(p.nbytes(footprints) for p in self.places()) + edges
 
     # persistence: JSON + npz, atomic, never pickle
     def save(self, folder, extra: dict | None = None) -> None:

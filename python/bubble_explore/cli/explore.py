@@ -210,7 +210,12 @@ def compare_one(world, start, cfg, seed: int = 0, curve_every: int = 1) -> dict:
         fl.append(fl[-1] + float(np.hypot(*(b[:2] - a[:2]))))
     f_m2, f_frac = true_coverage(world, list(fr.path), cfg)
     bub = dict(res.metrics)
-    bub["compute_per_decision_s"] = float(np.mean(ex.decision_s) + np.mean(ex.update_s))
+    # exploration compute per place: directions, map update, assignment, depth-first decision.
+    # Pose correction is timed apart (the baseline is given its poses for free).
+    n = max(len(ex.update_s), 1)
+    bub["compute_per_decision_s"] = float(
+        np.mean(ex.decision_s) + (sum(ex.update_s) - sum(ex.correct_s)) / n
+    )
     fro = {
         "true_coverage_m2": f_m2,
         "covered_fraction": f_frac,
