@@ -240,3 +240,23 @@ def test_profile_heights_denoise_along_rays_and_drop_obstacles():
     )
     with pytest.raises(ValueError, match="d_query"):
         T.profile_heights(em_w, np.zeros((2, 3)))
+
+
+def test_polar_compact_form_rebuilds_the_terrain():
+    h, grid = 0.5, BubbleGrid(72, -70 * DEG, -1 * DEG, 139)
+    r = T.two_plane_world_ranges(grid, 8 * DEG, 1.0, h, facing=0.2)
+    em = T.elevation_map(r, T.slope_map(r, h, grid=grid), grid=grid)
+    knots = T.polar_knots(16, 0.8, 12.0)
+    heights = T.polar_heights(em, knots, range_noise=0.0)
+    assert heights.shape == (16, 72)
+    x = knots[:, None] * np.cos(grid.pans)[None, :]
+    y = knots[:, None] * np.sin(grid.pans)[None, :]
+    truth = T.two_plane_world_height(x, y, 8 * DEG, 1.0, "ramp", 0.2)
+    np.testing.assert_allclose(
+        heights[np.isfinite(heights)], truth[np.isfinite(heights)], atol=2e-3
+    )
+    np.testing.assert_allclose(T.polar_reconstruct(heights, knots, knots[:, None] + 0 * x), heights)
+    with pytest.raises(ValueError, match="knots"):
+        T.polar_heights(em, [2.0, 1.0])
+    with pytest.raises(ValueError, match="heights"):
+        T.polar_reconstruct(heights[:3], knots, x)
