@@ -80,9 +80,20 @@ inline double min_or_first(double current, double r2) {
 #endif
 }
 
+#if BUBBLE_HAVE_AVX2_KERNEL
+__attribute__((target("avx2"))) int sqrt_in_place_avx2(double* v, int n) {
+    int i = 0;
+    for (; i + 4 <= n; i += 4) _mm256_storeu_pd(v + i, _mm256_sqrt_pd(_mm256_loadu_pd(v + i)));
+    return i;
+}
+#endif
+
 // v[i] = sqrt(v[i]) (NaN stays NaN, +inf stays +inf).
 inline void sqrt_in_place(double* v, int n) {
     int i = 0;
+#if BUBBLE_HAVE_AVX2_KERNEL
+    if (__builtin_cpu_supports("avx2")) i = sqrt_in_place_avx2(v, n);
+#endif
 #if defined(__SSE2__)
     for (; i + 2 <= n; i += 2) _mm_storeu_pd(v + i, _mm_sqrt_pd(_mm_loadu_pd(v + i)));
 #endif
@@ -143,16 +154,24 @@ class CellIndexer {
         return ambiguous ? kAmbiguous : (inside ? cell : kOutside);
     }
 
-    // Cells of m points given as coordinate arrays and squared ranges; returns of r2 == 0 or
-    // r2 > max_r2 are kOutside. AVX2 when the CPU has it, the scalar fast path otherwise.
-    void fast_block(const double* x, const double* y, const double* z, const double* r2, int m,
-                    double max_r2, int* cells) const {
+    // Squared ranges and cells of m points (rows of xyz, `stride` doubles apart); returns of
+    // r2 == 0 or r2 > max_r2 are kOutside. Returns false if a point is not finite (its cell is
+    // then meaningless). AVX2 on contiguous rows when the CPU has it, scalar otherwise.
+    bool block(const double* xyz, Eigen::Index stride, int m, double max_r2, int* cells,
+               double* r2s) const {
         int q = 0;
+        bool finite = true;
 #if BUBBLE_HAVE_AVX2_KERNEL
-        if (cpu_has_avx2()) q = fast_block_avx2(x, y, z, r2, m, max_r2, cells);
+        if (stride == 3 && cpu_has_avx2()) q = block_avx2(xyz, m, max_r2, cells, r2s, &finite);
 #endif
-        for (; q < m; ++q)
-            cells[q] = (r2[q] > max_r2 || r2[q] == 0.0) ? kOutside : fast(x[q], y[q], z[q]);
+        for (; q < m; ++q) {
+            const double* p = xyz + q * stride;
+            const double r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+            finite &= r2 <= std::numeric_limits<double>::max();
+            r2s[q] = r2;
+            cells[q] = (r2 > max_r2 || r2 == 0.0) ? kOutside : fast(p[0], p[1], p[2]);
+        }
+        return finite;
     }
 
     // Exact rounding with std::atan2.
@@ -179,11 +198,11 @@ class CellIndexer {
         return has;
     }
 
-    // fast() on four points at a time; returns how many points it handled (a multiple of 4).
-    __attribute__((target("avx2,fma"))) int fast_block_avx2(const double* x, const double* y,
-                                                            const double* z, const double* r2,
-                                                            int m, double max_r2,
-                                                            int* cells) const {
+    // block() on four contiguous points at a time; returns how many points it handled (a
+    // multiple of 4).
+    __attribute__((target("avx2,fma"))) int block_avx2(const double* xyz, int m, double max_r2,
+                                                       int* cells, double* r2s,
+                                                       bool* finite) const {
         const __m256d sign = _mm256_set1_pd(-0.0);
         const __m256d tiny = _mm256_set1_pd(std::numeric_limits<double>::min());
         const __m256d half_pi = _mm256_set1_pd(0.5 * M_PI), pi = _mm256_set1_pd(M_PI);
@@ -195,10 +214,27 @@ class CellIndexer {
         const __m256d ts = _mm256_set1_pd(tilt_slack_), ps = _mm256_set1_pd(pan_slack_);
         const __m256d mr2 = _mm256_set1_pd(max_r2);
         const __m256d outside = _mm256_set1_pd(kOutside), ambig = _mm256_set1_pd(kAmbiguous);
+        const __m256d dmax = _mm256_set1_pd(std::numeric_limits<double>::max());
+        __m256d bad = _mm256_setzero_pd();
         int q = 0;
         for (; q + 4 <= m; q += 4) {
-            const __m256d X = _mm256_loadu_pd(x + q), Y = _mm256_loadu_pd(y + q);
-            const __m256d Z = _mm256_loadu_pd(z + q), R2 = _mm256_loadu_pd(r2 + q);
+            // Rows [x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3] -> X, Y, Z.
+            const __m256d ra = _mm256_loadu_pd(xyz + 3 * q);
+            const __m256d rb = _mm256_loadu_pd(xyz + 3 * q + 4);
+            const __m256d rc = _mm256_loadu_pd(xyz + 3 * q + 8);
+            const __m256d X = _mm256_permute4x64_pd(
+                _mm256_blend_pd(_mm256_blend_pd(ra, rb, 0b0100), rc, 0b0010), 0b01101100);
+            const __m256d Y = _mm256_permute4x64_pd(
+                _mm256_blend_pd(_mm256_blend_pd(ra, rb, 0b1001), rc, 0b0100), 0b10110001);
+            const __m256d Z = _mm256_permute4x64_pd(
+                _mm256_blend_pd(_mm256_blend_pd(ra, rb, 0b0010), rc, 0b1001), 0b11000110);
+            // r2 = (x x + y y) + z z rounded as in scalar code: the empty asm keeps the compiler
+            // from fusing the products into FMAs.
+            __m256d xx = _mm256_mul_pd(X, X), yy = _mm256_mul_pd(Y, Y), zz = _mm256_mul_pd(Z, Z);
+            __asm__("" : "+x"(xx), "+x"(yy), "+x"(zz));
+            const __m256d R2 = _mm256_add_pd(_mm256_add_pd(xx, yy), zz);
+            _mm256_storeu_pd(r2s + q, R2);
+            bad = _mm256_or_pd(bad, _mm256_cmp_pd(R2, dmax, _CMP_NLE_UQ));  // NaN or > max
             const __m256d h =
                 _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(X, X), _mm256_mul_pd(Y, Y)));
             const __m256d az = _mm256_andnot_pd(sign, Z);
@@ -239,6 +275,7 @@ class CellIndexer {
             cell = _mm256_blendv_pd(cell, ambig, _mm256_and_pd(amb, in_range));
             _mm_storeu_si128(reinterpret_cast<__m128i*>(cells + q), _mm256_cvttpd_epi32(cell));
         }
+        if (_mm256_movemask_pd(bad) != 0) *finite = false;
         return q;
     }
 #endif
@@ -329,21 +366,12 @@ Bubble Bubble::from_points(const Eigen::Ref<const Points>& points, const BubbleG
     // keeps the nearest return per cell (compared on squared range; sqrt once per cell below).
     constexpr Eigen::Index kChunk = 512;
     int cells[kChunk];
-    double xs[kChunk], ys[kChunk], zs[kChunk], r2s[kChunk];
+    double r2s[kChunk];
     const double* xyz = points.data();
     const Eigen::Index stride = points.outerStride();
     for (Eigen::Index i0 = 0; i0 < n; i0 += kChunk) {
         const int m = static_cast<int>(std::min(kChunk, n - i0));
-        bool finite = true;
-        for (int q = 0; q < m; ++q) {
-            const double* p = xyz + (i0 + q) * stride;
-            xs[q] = p[0];
-            ys[q] = p[1];
-            zs[q] = p[2];
-            r2s[q] = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
-            finite &= r2s[q] <= std::numeric_limits<double>::max();
-        }
-        if (!finite) {
+        if (!cell_of.block(xyz + i0 * stride, stride, m, max_r2, cells, r2s)) {
             for (int q = 0; q < m; ++q) {
                 if (r2s[q] <= std::numeric_limits<double>::max()) continue;
                 const Eigen::Index i = i0 + q;
@@ -353,7 +381,6 @@ Bubble Bubble::from_points(const Eigen::Ref<const Points>& points, const BubbleG
                 throw std::invalid_argument(err.str());
             }
         }
-        cell_of.fast_block(xs, ys, zs, r2s, m, max_r2, cells);
         for (int q = 0; q < m; ++q) {
             int c = cells[q];
             if (c == CellIndexer::kOutside) continue;

@@ -180,9 +180,22 @@ TEST(Bubble, RejectsBadInput) {
     EXPECT_THROW(b.rotated(kNaN), std::invalid_argument);
     try {
         Bubble::from_points(bad, g, 10.0);
+        ADD_FAILURE() << "no exception";
     } catch (const std::invalid_argument& e) {
         EXPECT_NE(std::string(e.what()).find("points"), std::string::npos);
     }
+    // Deep inside a large cloud (the vectorized path): the message names the row.
+    Points many = Points::Constant(5000, 3, 1.0);
+    many(1001, 2) = kNaN;
+    try {
+        Bubble::from_points(many, g, 10.0);
+        ADD_FAILURE() << "no exception";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("row 1001"), std::string::npos) << e.what();
+    }
+    many(1001, 2) = 1.0;
+    many(4998, 0) = -kInf;
+    EXPECT_THROW(Bubble::from_points(many, g, 10.0), std::invalid_argument);
 }
 
 TEST(Bubble, FeaturesFollowTheNearestReturn) {

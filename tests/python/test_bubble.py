@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from bubble_explore import Bubble, BubbleGrid
+from bubble_explore import Bubble, BubbleGrid, _core
 
 
 def cpet_grid():
@@ -154,6 +154,26 @@ def test_from_points_rejects_bad_points(points, exc, word):
     g = BubbleGrid(8, -0.2, 0.2, 3)
     with pytest.raises(exc, match=word):
         Bubble.from_points(points, g, 10.0)
+
+
+def test_non_finite_points_deep_in_a_large_cloud_are_named():
+    g = BubbleGrid(8, -0.2, 0.2, 3)
+    pts = np.ones((5000, 3))
+    pts[2345, 1] = np.nan
+    with pytest.raises(ValueError, match="row 2345"):
+        Bubble.from_points(pts, g, 10.0)
+    pts[2345, 1] = 1.0
+    pts[4999, 2] = np.inf
+    with pytest.raises(ValueError, match="row 4999"):
+        Bubble.from_points(pts, g, 10.0)
+    # a strided (non-contiguous) view reaches the core as is, takes the scalar path and agrees
+    wide = np.ones((5000, 6))
+    wide[:, :3] = np.random.default_rng(0).normal(size=(5000, 3))
+    view = wide[:, :3]
+    strided = _core._Bubble.from_points(view, g._g, 10.0, None, {})
+    np.testing.assert_array_equal(
+        np.asarray(strided.ranges), Bubble.from_points(np.ascontiguousarray(view), g, 10.0).ranges
+    )
 
 
 def test_bad_arguments_name_themselves():
