@@ -58,7 +58,7 @@ class MapConfig(_Strict):
     descriptor_rows: int = Field(6, ge=1, description="tilt parallels used by the descriptor")
     descriptor_harmonics: int = Field(16, ge=1, description="pan harmonics per parallel")
     descriptor_threshold: float = Field(
-        0.35, gt=0, description="largest relative descriptor distance of the same place"
+        0.3, gt=0, description="largest relative descriptor distance of the same place"
     )
     keep_bubbles: bool = Field(
         False, description="store every place's full range image (else descriptor only)"

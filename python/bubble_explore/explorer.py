@@ -398,13 +398,15 @@ class Explorer:
         self._log(obs, i, "start")
         return i
 
-    def _log(self, obs, node, kind):
+    def _log(self, obs, node, kind, estimate=None):
+        est = self.pose if estimate is None else estimate
         self.log.append(
             {
                 "move": self.moves,
                 "node": node,
                 "kind": kind,
                 "pose": [float(v) for v in self.pose],
+                "estimate": [float(v) for v in est],
                 "true_pose": None if obs.true_pose is None else [float(v) for v in obs.true_pose],
             }
         )
@@ -528,6 +530,7 @@ class Explorer:
             delta = np.asarray(self.corrector(self._last_obs, obs, odom), dtype=np.float64)
             self.correct_s.append(time.perf_counter() - t0)
         self.pose = compose(prev_pose, delta)
+        estimate = self.pose.copy()  # before the node assigner may re-localize it
         src = act.from_node
 
         if act.kind == "explore":
@@ -550,7 +553,7 @@ class Explorer:
             if act.kind == "explore" or self.map.place(node).unexplored():
                 self.stack.append(node)
         self._last_obs = obs
-        self._log(obs, node, act.kind)
+        self._log(obs, node, act.kind, estimate)
         return node
 
     def _assign(self, obs: Observation, act: Action, ok: bool = True) -> int:

@@ -1,0 +1,225 @@
+"""Single-robot exploration: the bubble explorer against the nearest-frontier baseline, Table 3.1
+on the p2at_met-like set, and loop closure with and without the descriptor check.
+
+All runs in one process, same worlds, same robot and sensor, same starts and seeds. Writes
+``bench/results/explore_compare.json`` and ``.md``.
+
+- compare: per world, true coverage (simulator visibility), path length, compute per decision
+  (bubble: directions + map update + depth-first decision, pose correction timed apart; frontier:
+  grid update + frontier search + Dijkstra), map memory (bubble: places' poses, candidates,
+  descriptors, edges; frontier: int8 cells of the known bounding box at 0.1 m).
+- loop closure: one drifting run (10 % slip, 5 % encoder noise, no pose correction) recorded
+  once; its sequence of bases replayed through the node assigner (3.15) with and without the
+  descriptor check; a closure is false when the true distance to the matched place exceeds
+  tau_p, missed when a new place is made although a known place lies within tau_p (truth).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+
+
+def _worlds():
+    from bubble_explore import sim
+
+    return [
+        ("office", sim.office(), {"step_m": 4.0}),
+        ("webots_outdoor", sim.webots_outdoor(), {"step_m": 10.0}),
+        ("planetary", sim.planetary(), {"step_m": 10.0, "max_moves": 150}),
+    ]
+
+
+def run_compare(seed: int = 0) -> list:
+    from bubble_explore.cli.explore import compare_one
+    from bubble_explore.config import ExploreConfig
+
+    rows = []
+    for name, world, opts in _worlds():
+        cfg = ExploreConfig()
+        cfg.explorer.step_m = opts["step_m"]
+        cfg.explorer.max_moves = opts.get("max_moves", 400)
+        cfg.frontier.max_goals = opts.get("max_moves", 400)
+        t0 = time.perf_counter()
+        r = compare_one(world, tuple(world.starts[0]), cfg, seed, curve_every=2)
+        r["world"] = name
+        r["step_m"] = opts["step_m"]
+        r["wall_s"] = time.perf_counter() - t0
+        target = 0.95 * r["frontier"]["true_coverage_m2"]
+        r["bubble_path_to_95pct_of_baseline_m"] = _path_to(r["curves"]["bubble"], target)
+        rows.append(r)
+        print(f"compare {name}: {r['ratios']}", file=sys.stderr)
+    return rows
+
+
+def _path_to(curve, area):
+    for length, m2, _ in curve:
+        if m2 >= area:
+            return length
+    return None
+
+
+def run_loop_closure(seed: int = 0) -> dict:
+    """Record one drifting run, replay its bases through the node assigner both ways."""
+    from bubble_explore import sim
+    from bubble_explore.config import ExploreConfig
+    from bubble_explore.explorer import Explorer, SimBackend, default_directions, run
+    from bubble_explore.topomap import TopoMap, bubble_descriptor
+
+    world = sim.webots_outdoor()
+    cfg = ExploreConfig()
+    cfg.explorer.step_m = 8.0
+    cfg.explorer.pose_correction = "none"
+    cfg.robot.slip = 0.1
+    cfg.robot.encoder_noise = 0.05
+    cfg.explorer.max_moves = 120
+    start = tuple(world.starts[0])
+    be = SimBackend(world, start, cfg, seed)
+    seen = []
+    sense = be.sense
+
+    def recording_sense():
+        obs = sense()
+        seen.append(obs)
+        return obs
+
+    be.sense = recording_sense
+    ex = Explorer(cfg, start, directions=default_directions(cfg))
+    run(ex, be, seed=seed)
+    m = cfg.map
+    tau = cfg.tau_p()
+    out = {"tau_p_m": tau, "bases": len(ex.log), "drift_m": _drift(ex.log)}
+    variants = [("position_only", False, m.descriptor_threshold)]
+    variants += [(f"descriptor_{t:g}", True, t) for t in (0.25, 0.3, m.descriptor_threshold)]
+    for key, use, thr in variants:
+        tm = TopoMap(tau_p=tau, use_descriptor=use, descriptor_threshold=thr)
+        false = missed = correct_close = new_ok = 0
+        for entry, obs in zip(ex.log, seen):
+            est = np.asarray(entry["estimate"])
+            true = np.asarray(entry["true_pose"])
+            d = bubble_descriptor(obs.ranges, m.descriptor_rows, m.descriptor_harmonics,
+                                  obs.max_range)  # fmt: skip
+            a = tm.assign(est, d)
+            trues = [np.hypot(*(p.true_pose[:2] - true[:2])) for p in tm.places()]
+            near_truth = bool(trues) and min(trues) <= tau
+            if a.node is None:
+                tm.add_place(est, descriptor=d, true_pose=true)
+                missed += int(near_truth)
+                new_ok += int(not near_truth)
+            else:
+                dt = np.hypot(*(tm.place(a.node).true_pose[:2] - true[:2]))
+                false += int(dt > tau)
+                correct_close += int(dt <= tau)
+        out[key] = {
+            "false_closures": false,
+            "missed_closures": missed,
+            "correct_closures": correct_close,
+            "correct_new_places": new_ok,
+            "places": len(tm),
+        }
+    return out
+
+
+def _drift(log):
+    e = np.array([x["estimate"][:2] for x in log])
+    t = np.array([x["true_pose"][:2] for x in log])
+    d = np.hypot(*(e - t).T)
+    return {"mean": float(d.mean()), "max": float(d.max())}
+
+
+def run_table_3_1(seed: int = 0, data_dir: Path | None = None) -> list:
+    import tempfile
+
+    from bubble_explore.cli.explore import table_3_1
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(data_dir or tmp)
+        return table_3_1(out, seed, progress=False)
+
+
+def _md(res: dict) -> str:
+    from bubble_explore.cli.explore import compare_table
+
+    lines = ["# Single-robot exploration: bubble explorer vs nearest frontier", ""]
+    lines.append("Same world, start, robot (10 % slip, 2 % encoder noise), sensor (3D laser, 720 x "
+                 "31, -30..0 deg, 30 m); frontier grid at 0.1 m with true poses.")  # fmt: skip
+    lines.append("")
+    lines.append(
+        "| world | step m | bubble cover | frontier cover | cover ratio | bubble path m | "
+        "frontier path m | bubble path to 95 % of baseline | compute x | memory x |"
+    )
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    for r in res["compare"]:
+        b, f, q = r["bubble"], r["frontier"], r["ratios"]
+        p95 = r["bubble_path_to_95pct_of_baseline_m"]
+        lines.append(
+            f"| {r['world']} | {r['step_m']:g} | {b['covered_fraction']:.3f} | "
+            f"{f['covered_fraction']:.3f} | {q['coverage_ratio']:.3f} | {b['path_length_m']:.0f} | "
+            f"{f['path_length_m']:.0f} | {'-' if p95 is None else f'{p95:.0f}'} | "
+            f"{q['compute_speedup']:.0f} | {q['memory_ratio']:.1f} |"
+        )
+    lines += ["", "Per-start detail:", "", compare_table(res["compare"])]
+    lines += ["## Table 3.1 (p2at_met-like set, nearest scan, 20 m steps)", ""]
+    lines.append(
+        "| thesis start | thesis m2 | ours m2 | ours true m2 | thesis places | ours places "
+        "(visits) | thesis path m | ours path m |"
+    )
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for r in res["table_3_1"]:
+        t, o = r["thesis"], r["ours"]
+        lines.append(
+            f"| {tuple(r['thesis_start'])} | {t['area_m2']} | {o['area_m2']:.0f} | "
+            f"{o['true_area_m2']:.0f} | {t['places']} | {o['places']} ({o['visits']}) | "
+            f"{t['path_m']} | {o['path_m']:.0f} |"
+        )
+    lc = res["loop_closure"]
+    lines += ["", "## Loop closure under drift (same recorded run, replayed)", ""]
+    lines.append(f"tau_p = {lc['tau_p_m']:g} m, {lc['bases']} bases, odometry drift mean "
+                 f"{lc['drift_m']['mean']:.2f} m, max {lc['drift_m']['max']:.2f} m.")  # fmt: skip
+    lines.append("")
+    lines.append("| node assigner | false closures | missed closures | correct closures | places |")
+    lines.append("|---|---|---|---|---|")
+    for key in [k for k in lc if k == "position_only" or k.startswith("descriptor_")]:
+        v = lc[key]
+        lines.append(f"| {key} | {v['false_closures']} | {v['missed_closures']} | "
+                     f"{v['correct_closures']} | {v['places']} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main(out_dir=None) -> dict:
+    import warnings
+
+    warnings.simplefilter("ignore", UserWarning)
+    out_dir = Path(out_dir) if out_dir is not None else ROOT / "results"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    res = {
+        "compare": run_compare(),
+        "table_3_1": run_table_3_1(),
+        "loop_closure": run_loop_closure(),
+    }
+    res["wall_s"] = time.perf_counter() - t0
+    for r in res["compare"]:
+        r["curves"] = {k: [list(map(float, p)) for p in v] for k, v in r["curves"].items()}
+    (out_dir / "explore_compare.json").write_text(json.dumps(res, indent=1, default=_num))
+    (out_dir / "explore_compare.md").write_text(_md(res))
+    return res
+
+
+def _num(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    raise TypeError(f"not JSON: {type(v)}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else None)
