@@ -1,0 +1,80 @@
+"""The explorer on the real simulator, the Hokuyo mode and a nearest-scan data set."""
+
+import math
+
+import numpy as np
+import pytest
+from bubble_explore import sim
+from bubble_explore.cli.explore import p2at_config
+from bubble_explore.config import ExploreConfig
+from bubble_explore.datasets import generate_p2at_met
+from bubble_explore.explorer import DatasetWorld, SimBackend, explore, resolve_world
+
+
+def _office_cfg(mode="laser3d"):
+    cfg = ExploreConfig()
+    cfg.sensor.mode = mode
+    cfg.explorer.step_m = 4.0
+    cfg.explorer.max_moves = 6
+    cfg.robot.slip = 0.05
+    return cfg
+
+
+def test_laser3d_office_places_are_where_the_robot_was_and_free():
+    w = sim.office()
+    res = explore(w, starts=[w.starts[0]], config=_office_cfg(), seed=2)
+    ex = res.runs[0].explorer
+    assert 2 <= len(res.graph) and ex.moves <= 6
+    for p in res.graph.places():
+        assert bool(w.is_free(p.true_pose[0], p.true_pose[1]))
+        assert np.hypot(*(p.c - p.true_pose[:2])) < 1.5  # drift stays small over a few moves
+    # the mother node is where the robot started
+    assert np.allclose(res.graph.place(res.graph.mother).true_pose[:2], w.starts[0][:2])
+    assert res.metrics["time_s"] > res.metrics["path_length_m"] / 1.0  # Jaguar: <= 1 m/s
+
+
+def test_seeded_runs_repeat_bit_for_bit():
+    w = sim.office()
+    a = explore(w, starts=[w.starts[0]], config=_office_cfg(), seed=5)
+    b = explore(w, starts=[w.starts[0]], config=_office_cfg(), seed=5)
+    assert a.graph.same_as(b.graph) and np.array_equal(a.paths[0], b.paths[0])
+
+
+def test_hokuyo_mode_sees_one_parallel_and_pays_the_half_turn():
+    w = sim.office()
+    cfg = _office_cfg("hokuyo")
+    be = SimBackend(w, w.starts[0], cfg, 0, hokuyo=True)
+    obs = be.sense()
+    assert obs.ranges.shape == (1, 1024) and obs.tilts.tolist() == [0.0]
+    assert np.nanmax(obs.ranges[np.isfinite(obs.ranges)]) <= 5.6 + 0.2
+    m = be.drive(0.0, 1.0)
+    assert m.time_s >= math.pi / 0.4  # the 180 degree turn at 0.4 rad/s
+    res = explore(w, starts=[w.starts[0]], config=cfg, seed=0)
+    assert len(res.graph) >= 2
+
+
+def test_nearest_scan_dataset_mode(tmp_path):
+    w = sim.planetary(seed=0)
+    folder = generate_p2at_met(tmp_path, seed=0, world=w, shape=(3, 5))
+    dw = resolve_world(folder, ExploreConfig())
+    assert isinstance(dw, DatasetWorld) and len(dw.dataset) == 15
+    dw = DatasetWorld(folder, truth=w)
+    cfg = p2at_config()
+    cfg.explorer.max_moves = 8
+    cfg.explorer.step_m = 15.0
+    start = tuple(dw.dataset.positions[7][:2]) + (0.0,)
+    res = explore(dw, starts=[start], config=cfg, seed=0)
+    assert res.metrics["moves"] >= 1
+    locs = np.asarray(dw.dataset.positions)[:, :2]
+    # the robot moves exactly as commanded in this mode: estimate == truth
+    for p in res.graph.places():
+        assert np.allclose(p.c, p.true_pose[:2])
+        assert np.hypot(*(locs - p.c).T).min() < 30.0
+    with pytest.raises(ValueError, match="outside the world"):
+        explore(dw, starts=[(500.0, 0.0, 0.0)], config=cfg)
+
+
+def test_bad_dataset_folder(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="CPET3DM"):
+        resolve_world(tmp_path / "empty", ExploreConfig())
