@@ -1,7 +1,8 @@
 """Test 2: the explorer explores the office world through the ROS stack (sim.launch: emulators,
 jaguar_base, hokuyo, explorer) and its topological graph matches the pure-Python run of the same
 world and seed in structure. The mission is capped at a few moves to keep the test short; the
-full mission is ``roslaunch bubble_explore_driver sim.launch``."""
+full mission is ``roslaunch bubble_explore_driver sim.launch``. The run is recorded with rosbag
+and replayed offline (``bubble-explore replay``) to the same decisions."""
 
 import json
 
@@ -12,12 +13,14 @@ START = (1.0, 0.0, 0.0)
 
 
 def test_office_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_path):
+    from bubble_explore.hardware.replay import replay_bag
     from bubble_explore.topomap import TopoMap
     from std_msgs.msg import String
 
     state = Topic(rosnode, "/robot_0/explorer/state", String)
     map_dir = tmp_path / "map"
-    procs.start(
+    bag = tmp_path / "run.bag"
+    sim = procs.start(
         "sim",
         "roslaunch",
         "bubble_explore_driver",
@@ -28,6 +31,8 @@ def test_office_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_pat
         "max_angular:=4.0",
         f"max_moves:={MOVES}",
         f"map_dir:={map_dir}",
+        "record:=true",
+        f"bag:={bag}",
     )
 
     def finished():
@@ -44,3 +49,9 @@ def test_office_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_pat
     ref = pure_python_run("office", START, MOVES)
     same_structure(tmap, ref.graph)
     state.close()
+
+    # The rosbag recording replays offline to the same decisions (bubble-explore replay).
+    procs.stop(sim, timeout=15.0)
+    res = replay_bag(bag)
+    assert res.ok and res.decisions == MOVES, res.to_dict()
+    assert res.nodes == tmap.graph.number_of_nodes()

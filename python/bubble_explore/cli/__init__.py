@@ -37,3 +37,4 @@ from bubble_explore.cli import terrain  # noqa: E402,F401
 from bubble_explore.cli import team  # noqa: E402,F401
 from bubble_explore.cli import sim  # noqa: E402,F401
 from bubble_explore.cli import explore  # noqa: E402,F401
+from bubble_explore.cli import replay  # noqa: E402,F401

@@ -77,9 +77,10 @@ class Stopped(Exception):
 class TurnScanBackend:
     """An explorer backend on a base driven by velocity commands (see the module docstring).
 
-    ``odom() -> (x, y, theta[, stamp])`` latest odometry (stamp: host clock time) or None; ``scan(after) -> Scan | None`` the newest
-    scan that arrived after host time ``after`` (None if none yet); ``command(v, w)`` sends a
-    velocity. ``paused`` / ``stopped`` are events a caller sets.
+    ``odom() -> (x, y, theta[, stamp])`` latest odometry (stamp: host clock time) or None;
+    ``scan(after) -> Scan | None`` the newest scan that arrived after host time ``after`` (None
+    if none yet); ``command(v, w)`` sends a velocity. ``paused`` / ``stopped`` are events a
+    caller sets.
     """
 
     def __init__(
