@@ -935,3 +935,74 @@ def polar_reconstruct(heights, knots, d_query) -> np.ndarray:
             d_query[:, k], np.r_[0.0, knots[m]], np.r_[0.0, heights[m, k]], right=np.nan
         )
     return out
+
+
+def denoise_ranges(
+    bubble,
+    *,
+    grid=None,
+    range_noise: float = 0.01,
+    tilt_half: int = 3,
+    pan_half: int = 4,
+    radius: float = 0.3,
+    passes: int = 2,
+) -> np.ndarray:
+    """The bubble's ranges with range noise reduced by local plane fits.
+
+    A plane n.p = c seen from the sensor gives 1 / rho = (n . u) / c, linear in the ray's unit
+    direction u, in any frame. So each cell's 1 / rho is fitted, by least squares, as a linear
+    function of u over the neighbouring cells (``tilt_half`` tilts, ``pan_half`` pans, periodic)
+    whose points lie within ``radius`` m of the cell's point; the fit's value at the cell's own
+    direction replaces it. Later passes drop neighbours more than 3 ``range_noise`` from the
+    previous fit (edges of walls and rocks). Exact on planar terrain; NaN and +inf cells are
+    left as they are and never used."""
+    ranges, grid, g = _bubble_parts(bubble, grid)
+    if not range_noise >= 0.0:
+        raise ValueError(f"range_noise must be >= 0 m, got {range_noise}")
+    n_pan, n_tilt = g[0], g[3]
+    u = _level_dirs(g, 0.0, 0.0)  # sensor frame, (n_tilt, n_pan, 3)
+    ok = np.isfinite(ranges) & (ranges > 0.0)
+    rho = np.where(ok, ranges, np.nan)
+    p = rho[..., None] * u
+    y = 1.0 / rho
+    gate = 3.0 * max(range_noise, 1e-4)
+
+    def shifted(a, dj, dk):
+        out = np.full_like(a, np.nan)
+        lo, hi = max(0, -dj), min(n_tilt, n_tilt - dj)
+        if hi > lo:
+            out[lo:hi] = a[lo + dj : hi + dj]
+        return np.roll(out, -dk, axis=1)
+
+    pred = None
+    for _ in range(max(1, int(passes))):
+        a = np.zeros((n_tilt, n_pan, 4, 4))
+        bvec = np.zeros((n_tilt, n_pan, 4))
+        for dj in range(-tilt_half, tilt_half + 1):
+            for dk in range(-pan_half, pan_half + 1):
+                yn = shifted(y, dj, dk)
+                un = np.stack([shifted(u[..., i], dj, dk) for i in range(3)], axis=-1)
+                pn = un * (1.0 / yn)[..., None]
+                with np.errstate(invalid="ignore"):
+                    use = np.isfinite(yn) & ok
+                    use &= np.sum((pn - p) ** 2, axis=-1) <= radius * radius
+                    if pred is not None:
+                        # Residual in range against the previous pass' plane.
+                        yp = pred[..., 0] + np.einsum("tpi,tpi->tp", pred[..., 1:], un - u)
+                        use &= np.abs(1.0 / yp - 1.0 / yn) <= gate
+                x = np.concatenate([np.ones(yn.shape + (1,)), un - u], axis=-1)
+                x = np.where(use[..., None], x, 0.0)
+                a += x[..., :, None] * x[..., None, :]
+                bvec += x * np.where(use, yn, 0.0)[..., None]
+        # Small ridge on the direction terms: u lives on a sphere, so they are nearly collinear.
+        ridge = 1e-12 * np.maximum(np.trace(a[..., 1:, 1:], axis1=-2, axis2=-1), 1e-300)
+        a[..., 1:, 1:] += ridge[..., None, None] * np.eye(3)
+        enough = a[..., 0, 0] >= 4
+        a[~enough] = np.eye(4)
+        bvec[~enough] = 0.0
+        pred = np.linalg.solve(a, bvec[..., None])[..., 0]
+        pred[~enough] = np.nan
+    with np.errstate(invalid="ignore", divide="ignore"):
+        est = 1.0 / pred[..., 0]
+    good = ok & np.isfinite(est) & (est > 0)
+    return np.where(good, est, ranges)

@@ -260,3 +260,15 @@ def test_polar_compact_form_rebuilds_the_terrain():
         T.polar_heights(em, [2.0, 1.0])
     with pytest.raises(ValueError, match="heights"):
         T.polar_reconstruct(heights[:3], knots, x)
+
+
+def test_denoise_ranges_is_exact_on_planes_and_reduces_noise():
+    h, grid = 0.8, BubbleGrid(360, -40 * DEG, -3 * DEG, 75)
+    flat = T.two_plane_world_ranges(grid, 0.0, 1.0, h, kind="flat", pitch=3 * DEG)
+    np.testing.assert_allclose(T.denoise_ranges(flat, grid=grid, range_noise=0.0), flat, rtol=1e-9)
+    noisy = T.two_plane_world_ranges(grid, 0.0, 1.0, h, kind="flat", noise=0.01, seed=3)
+    clean = T.two_plane_world_ranges(grid, 0.0, 1.0, h, kind="flat")
+    dn = T.denoise_ranges(noisy, grid=grid, range_noise=0.01)
+    assert np.mean(np.abs(dn - clean)) < 0.4 * np.mean(np.abs(noisy - clean))
+    noisy[:, 5] = np.nan
+    assert np.all(np.isnan(T.denoise_ranges(noisy, grid=grid)[:, 5]))

@@ -273,10 +273,12 @@ def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01
     out = dict(ranges=r, maps={}, errors={}, errors_fine={})
     for key, (_, dz_true, ground, _) in (("errors", own), ("errors_fine", truth)):
         out["dz_true" if key == "errors" else "dz_true_fine"] = np.where(ground, dz_true, np.nan)
+    # Ours: ranges denoised by local plane fits before the profile is read off.
+    r_dn = T.denoise_ranges(r, grid=laser.grid, range_noise=noise)
     for lev in (True, False):
         att = dict(pitch=pitch, roll=roll) if lev else {}
         sm = T.slope_map(r, h, grid=laser.grid, range_noise=max(noise, 1e-3), **att)
-        em = T.elevation_map(r, sm, grid=laser.grid)
+        em_dn = T.elevation_map(r_dn, sm, grid=laser.grid)
         suffix = "" if lev else "_unlevelled"
         if lev:
             # The compact form (theta, lambda1 per pan) against the bubble's measured heights.
@@ -288,9 +290,11 @@ def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01
                 run = d_true - lam
                 dz_m = np.where(run > 0, np.tan(sm.theta)[None, :] * run, 0.0)
             dz_m = np.where(sm.kind[None, :] == T.UNKNOWN, np.nan, dz_m)
-            dz_p = T.profile_heights(em, d_true, range_noise=noise)
+            dz_p = T.profile_heights(em_dn, d_true, range_noise=noise)
             knots = T.polar_knots(POLAR_KNOTS)
-            dz_k = T.polar_reconstruct(T.polar_heights(em, knots, range_noise=noise), knots, d_true)
+            dz_k = T.polar_reconstruct(
+                T.polar_heights(em_dn, knots, range_noise=noise), knots, d_true
+            )
             for name, dz in (("two_plane", dz_m), ("polar8", dz_k), ("profile", dz_p)):
                 if not lev and name == "polar8":
                     continue
@@ -405,7 +409,7 @@ def table_2_3_cmd(
     console.print(
         "two_plane: the slope map's two planes per pan (2 N1 numbers, 2.23-2.26); polar8: terrain "
         "heights at 8 distances per pan (8 N1 numbers); profile: the bubble's own levelled "
-        "heights, denoised along the rays and linear in distance; *_unlevelled: the same "
+        "heights (ranges denoised by local plane fits), linear in distance; *_unlevelled: the same "
         "without the robot's pitch and roll. E_dz: the thesis' mean |dz* - dz| / |dz*| over "
         f"true ground points with |dz*| >= {res['z_floor']} m; ratio: sum |dz* - dz| / sum "
         "|dz*|; |err|: mean absolute error (m). Target: at most half the thesis."
