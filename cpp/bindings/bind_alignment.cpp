@@ -59,22 +59,25 @@ void bind_alignment(pybind11::module_& m) {
         },
         py::arg("grid"), py::arg("ranges"), py::arg("x"), py::arg("y"), py::arg("alpha"));
 
+    py::class_<AlignParams>(m, "_AlignParams")
+        .def(py::init<>())
+        .def_readwrite("max_iterations", &AlignParams::max_iterations)
+        .def_readwrite("max_correspondence", &AlignParams::max_correspondence)
+        .def_readwrite("initial_gate_fraction", &AlignParams::initial_gate_fraction)
+        .def_readwrite("huber", &AlignParams::huber)
+        .def_readwrite("normal_span", &AlignParams::normal_span)
+        .def_readwrite("max_normal_z", &AlignParams::max_normal_z)
+        .def_readwrite("max_normal_angle", &AlignParams::max_normal_angle)
+        .def_readwrite("prealign", &AlignParams::prealign)
+        .def_readwrite("max_heading_correction", &AlignParams::max_heading_correction)
+        .def_readwrite("stride", &AlignParams::stride)
+        .def_readwrite("translation_tolerance", &AlignParams::translation_tolerance)
+        .def_readwrite("rotation_tolerance", &AlignParams::rotation_tolerance);
+
     m.def(
         "_align",
         [](const BubbleGrid& grid, const Ref& reference, const Ref& current, double x, double y,
-           double alpha, int max_iterations, double max_correspondence,
-           double initial_gate_fraction, double huber, int stride, int normal_span,
-           double max_normal_z, double max_normal_angle, bool prealign) {
-            AlignParams p;
-            p.max_iterations = max_iterations;
-            p.max_correspondence = max_correspondence;
-            p.initial_gate_fraction = initial_gate_fraction;
-            p.huber = huber;
-            p.stride = stride;
-            p.normal_span = normal_span;
-            p.max_normal_z = max_normal_z;
-            p.prealign = prealign;
-            p.max_normal_angle = max_normal_angle;
+           double alpha, const AlignParams& p) {
             AlignResult r;
             {
                 py::gil_scoped_release release;
@@ -90,10 +93,7 @@ void bind_alignment(pybind11::module_& m) {
             return out;
         },
         py::arg("grid"), py::arg("reference"), py::arg("current"), py::arg("x"), py::arg("y"),
-        py::arg("alpha"), py::arg("max_iterations"), py::arg("max_correspondence"),
-        py::arg("initial_gate_fraction"), py::arg("huber"), py::arg("stride"),
-        py::arg("normal_span"), py::arg("max_normal_z"), py::arg("max_normal_angle"),
-        py::arg("prealign"));
+        py::arg("alpha"), py::arg("params"));
 
     m.def(
         "_slope_position_update",

@@ -106,6 +106,7 @@ GridCloud MakeCloud(const BubbleGrid& grid, const Surface& ranges, const AlignPa
             const double len = n.norm();
             if (!(len > 0.0)) continue;
             n /= len;
+            if (n.dot(out.points[j * np + k]) > 0.0) n = -n;  // facing the sensor
             if (std::abs(n.z()) > params.max_normal_z) continue;
             out.normals[j * np + k] = n;
             out.valid[j * np + k] = 1;
@@ -410,8 +411,16 @@ AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surfac
     // Coarse start along the direction of motion from the range difference ahead (3.9-3.11),
     // on the current bubble turned back by the odometry heading.
     const double travel = std::hypot(initial.x, initial.y);
+    if (params.prealign && params.max_heading_correction > 0.0) {
+        // Heading first (3.8): slip turns the robot on long steps more than encoders tell.
+        HeadingParams hp;
+        hp.refine_iterations = 4;
+        const HeadingResult h = HeadingOffset(grid, reference, current, hp);
+        if (std::abs(WrapPi(h.dalpha - initial.alpha)) < params.max_heading_correction)
+            x[2] = h.dalpha;
+    }
     if (params.prealign && travel > 0.0) {
-        const int sh = static_cast<int>(std::lround(initial.alpha / grid.pan_step()));
+        const int sh = static_cast<int>(std::lround(x[2] / grid.pan_step()));
         Surface turned(nt, np);
         for (int k = 0; k < np; ++k) turned.col(k) = current.col(Mod(k - sh, np));
         TranslationParams tp;
@@ -424,64 +433,84 @@ AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surfac
             x[1] = t.distance * std::sin(tp.motion_pan);
         }
     }
-    double gate = std::max(params.max_correspondence,
-                           out.prealigned ? 0.0 : params.initial_gate_fraction * travel);
-    // Kernel scale: starts wide enough for the initial error and shrinks with the gate.
-    double scale = std::max(params.huber, 0.25 * gate);
-    for (int it = 0; it < params.max_iterations; ++it) {
-        const double c = std::cos(x[2]), s = std::sin(x[2]);
-        Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
-        Eigen::Vector3d b = Eigen::Vector3d::Zero();
-        double sse = 0.0;
-        int n = 0;
-        for (const int ci : cp) {
-            const Eigen::Vector3d& p = cur.points[ci];
-            const Eigen::Vector3d q(c * p.x() - s * p.y() + x[0], s * p.x() + c * p.y() + x[1],
-                                    p.z());
-            int j, k;
-            if (!Project(grid, q.x(), q.y(), q.z(), j, k)) continue;
-            const int idx = j * np + k;
-            if (!ref.valid[idx]) continue;
-            const Eigen::Vector3d d = q - ref.points[idx];
-            if (d.squaredNorm() > gate * gate) continue;
-            const Eigen::Vector3d& nn = ref.normals[idx];
-            // Projective association check (as in KinectFusion): the surfaces must face alike.
-            const Eigen::Vector3d& m = cur.normals[ci];
-            const double dot = nn.x() * (c * m.x() - s * m.y()) + nn.y() * (s * m.x() + c * m.y()) +
-                               nn.z() * m.z();
-            if (std::abs(dot) < min_dot) continue;
-            const double e = nn.dot(d);
-            const Eigen::Vector3d jac(
-                nn.x(), nn.y(),
-                nn.x() * (-s * p.x() - c * p.y()) + nn.y() * (c * p.x() - s * p.y()));
-            // Geman-McClure weight: outliers (wrong associations at surface edges) fade out.
-            const double u = e / scale;
-            const double w = 1.0 / ((1.0 + u * u) * (1.0 + u * u));
-            h += w * jac * jac.transpose();
-            b += w * e * jac;
-            sse += e * e;
-            ++n;
+    // Gauss-Newton from x0; fills `res` (all but the motion) and returns the final state.
+    auto run = [&](Eigen::Vector3d x, AlignResult& res) {
+        double gate = std::max(params.max_correspondence, params.initial_gate_fraction * travel);
+        // Kernel scale: starts wide enough for the initial error and shrinks with the gate.
+        double scale = std::max(params.huber, 0.25 * gate);
+        for (int it = 0; it < params.max_iterations; ++it) {
+            const double c = std::cos(x[2]), s = std::sin(x[2]);
+            Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+            Eigen::Vector3d b = Eigen::Vector3d::Zero();
+            double sse = 0.0;
+            int n = 0;
+            for (const int ci : cp) {
+                const Eigen::Vector3d& p = cur.points[ci];
+                const Eigen::Vector3d q(c * p.x() - s * p.y() + x[0], s * p.x() + c * p.y() + x[1],
+                                        p.z());
+                int j, k;
+                if (!Project(grid, q.x(), q.y(), q.z(), j, k)) continue;
+                const int idx = j * np + k;
+                if (!ref.valid[idx]) continue;
+                const Eigen::Vector3d d = q - ref.points[idx];
+                if (d.squaredNorm() > gate * gate) continue;
+                const Eigen::Vector3d& nn = ref.normals[idx];
+                // Projective association check (as in KinectFusion): the surfaces must face alike
+                // (both normals point at their sensors, so the two faces of a thin wall differ).
+                const Eigen::Vector3d& m = cur.normals[ci];
+                const double dot = nn.x() * (c * m.x() - s * m.y()) +
+                                   nn.y() * (s * m.x() + c * m.y()) + nn.z() * m.z();
+                if (dot < min_dot) continue;
+                const double e = nn.dot(d);
+                const Eigen::Vector3d jac(
+                    nn.x(), nn.y(),
+                    nn.x() * (-s * p.x() - c * p.y()) + nn.y() * (c * p.x() - s * p.y()));
+                // Geman-McClure weight: outliers (wrong associations at surface edges) fade out.
+                const double u = e / scale;
+                const double w = 1.0 / ((1.0 + u * u) * (1.0 + u * u));
+                h += w * jac * jac.transpose();
+                b += w * e * jac;
+                sse += e * e;
+                ++n;
+            }
+            res.iterations = it + 1;
+            res.correspondences = n;
+            if (n < 3) break;
+            res.rmse = std::sqrt(sse / n);
+            h.diagonal().array() += 1e-9 * (1.0 + h.trace());
+            Eigen::Vector3d dx = -h.ldlt().solve(b);
+            // Trust region: no step longer than the gate, no turn above 0.1 rad.
+            const double step = std::hypot(dx[0], dx[1]);
+            if (step > 0.5 * gate) dx.head<2>() *= 0.5 * gate / step;
+            dx[2] = std::clamp(dx[2], -0.1, 0.1);
+            x += dx;
+            const bool small = std::hypot(dx[0], dx[1]) < params.translation_tolerance &&
+                               std::abs(dx[2]) < params.rotation_tolerance;
+            if (small && gate <= params.max_correspondence && scale <= params.huber) {
+                res.converged = true;
+                break;
+            }
+            gate = std::max(params.max_correspondence, 0.5 * gate);
+            scale = std::max(params.huber, 0.5 * scale);
         }
-        out.iterations = it + 1;
-        out.correspondences = n;
-        if (n < 3) break;
-        out.rmse = std::sqrt(sse / n);
-        h.diagonal().array() += 1e-9 * (1.0 + h.trace());
-        Eigen::Vector3d dx = -h.ldlt().solve(b);
-        // Trust region: no step longer than the gate, no turn above 0.1 rad.
-        const double step = std::hypot(dx[0], dx[1]);
-        if (step > 0.5 * gate) dx.head<2>() *= 0.5 * gate / step;
-        dx[2] = std::clamp(dx[2], -0.1, 0.1);
-        x += dx;
-        const bool small = std::hypot(dx[0], dx[1]) < params.translation_tolerance &&
-                           std::abs(dx[2]) < params.rotation_tolerance;
-        if (small && gate <= params.max_correspondence && scale <= params.huber) {
-            out.converged = true;
-            break;
+        return x;
+    };
+    AlignResult first = out;
+    Eigen::Vector3d best = run(x, first);
+    // A start from the range difference that lost most correspondences on the way is retried
+    // from odometry (with the corrected heading); the run keeping more correspondences wins.
+    const int enough = static_cast<int>(0.3 * static_cast<double>(cp.size()));
+    if (out.prealigned && (!first.converged || first.correspondences < enough)) {
+        AlignResult second = out;
+        second.prealigned = false;
+        const Eigen::Vector3d y = run(Eigen::Vector3d(initial.x, initial.y, x[2]), second);
+        if (second.correspondences > first.correspondences) {
+            first = second;
+            best = y;
         }
-        gate = std::max(params.max_correspondence, 0.5 * gate);
-        scale = std::max(params.huber, 0.5 * scale);
     }
+    out = first;
+    x = best;
     out.motion = Pose2{x[0], x[1], WrapPi(x[2])};
     return out;
 }

@@ -71,6 +71,7 @@ class AlignParams:
     max_normal_z: float = 0.7
     max_normal_angle: float = math.radians(30.0)
     prealign: bool = True
+    max_heading_correction: float = 0.35
 
 
 @dataclass(frozen=True)
@@ -218,12 +219,11 @@ def align(
         raise TypeError(f"params must be an AlignParams, got {type(params).__name__}")
     g, e, a, _ = _pair(expected, actual, grid, ("expected", "actual"))
     x, y, al = _motion(initial, "initial")
-    r = _core._align(
-        g, e, a, x, y, al, int(params.max_iterations), float(params.max_correspondence),
-        float(params.initial_gate_fraction), float(params.huber), int(params.stride),
-        int(params.normal_span), float(params.max_normal_z), float(params.max_normal_angle),
-        bool(params.prealign),
-    )  # fmt: skip
+    cp = _core._AlignParams()
+    for name in AlignParams.__dataclass_fields__:
+        value = getattr(params, name)
+        setattr(cp, name, value if isinstance(value, bool) else type(getattr(cp, name))(value))
+    r = _core._align(g, e, a, x, y, al, cp)
     dx, dy, da = r["motion"]
     return AlignResult(
         dx,

@@ -85,9 +85,11 @@ struct AlignParams {
     double max_normal_z = 0.7;
     // Associated cells whose normals differ by more than this are not matched (rad).
     double max_normal_angle = 30.0 * M_PI / 180.0;
-    // Start from TranslationOffset along the initial direction of motion when it agrees with
-    // the initial travel within half of it (plus max_correspondence).
+    // Start from HeadingOffset when it is within max_heading_correction of the initial heading,
+    // then from TranslationOffset along the initial direction of motion when it agrees with the
+    // initial travel within half of it (plus max_correspondence).
     bool prealign = true;
+    double max_heading_correction = 0.35;
     // Use every stride-th cell of the current bubble in pan and tilt.
     int stride = 2;
     // Stop when the update is below these (m, rad).
