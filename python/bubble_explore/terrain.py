@@ -51,6 +51,12 @@ __all__ = [
     "two_plane_world_ranges",
     "two_plane_world_height",
     "two_plane_truth",
+    "traversable_directions",
+    "profile_heights",
+    "polar_knots",
+    "polar_heights",
+    "polar_reconstruct",
+    "denoise_ranges",
 ]
 
 UNKNOWN, FLAT, RAMP, INCLINE = 0, 1, 2, 3
@@ -684,6 +690,24 @@ def traversability(
         step = np.maximum(step, np.abs(run))
     reasons[step > max_step] |= REASON_STEP
     return Traversability(traversable=reasons == 0, reasons=reasons, max_step=step)
+
+
+def traversable_directions(
+    bubble,
+    sensor_height: float,
+    *,
+    pitch: float = 0.0,
+    roll: float = 0.0,
+    max_slope: float = JAGUAR_MAX_SLOPE,
+    max_step: float = JAGUAR_MAX_STEP,
+    horizon: float = 3.0,
+    range_noise: float = 0.01,
+) -> Traversability:
+    """Slope map, elevation map and :func:`traversability` of ``bubble`` in one call: which pan
+    directions the robot can take (``.traversable``, one bool per pan) and why not."""
+    sm = slope_map(bubble, sensor_height, pitch=pitch, roll=roll, range_noise=range_noise)
+    em = elevation_map(bubble, sm)
+    return traversability(sm, em, max_slope=max_slope, max_step=max_step, horizon=horizon)
 
 
 def reconstruct(compact, grid, sensor_height: float):

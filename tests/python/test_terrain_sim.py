@@ -56,6 +56,8 @@ def test_step_makes_its_directions_inaccessible():
     b = laser.scan(world, (0.0, 0.0, 0.0))
     sm = T.slope_map(b, 0.5, range_noise=0.005)
     tr = T.traversability(sm, T.elevation_map(b, sm), max_step=0.2, horizon=3.0)
+    one = T.traversable_directions(b, 0.5, range_noise=0.005, max_step=0.2, horizon=3.0)
+    np.testing.assert_array_equal(one.traversable, tr.traversable)
     ahead = np.abs(np.angle(np.exp(1j * GRID.pans))) < 20 * DEG  # the box spans +-37 deg
     behind = np.cos(GRID.pans) < 0
     assert not tr.traversable[ahead].any()
