@@ -11,6 +11,7 @@
   <arg name="max_angular" default="0.4"/>
   <arg name="max_moves" default="400"/>
   <arg name="explore" default="true"/>
+  <arg name="autostart" default="true"/>
   <arg name="map_dir" default="$(env HOME)/.ros/bubble_explore/sim_$(arg name)"/>
   <arg name="record" default="false"/>
   <arg name="bag" default="$(env HOME)/.ros/bubble_explore/sim.bag"/>
@@ -39,6 +40,7 @@
     <arg name="explore" value="$(arg explore)"/>
     <arg name="map_dir" value="$(arg map_dir)"/>
     <arg name="seed" value="$(arg seed)"/>
+    <arg name="autostart" value="$(arg autostart)"/>
   </include>
   <include file="$(find bubble_explore_driver)/launch/record.launch" if="$(arg record)">
     <arg name="bag" value="$(arg bag)"/>
