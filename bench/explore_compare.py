@@ -33,7 +33,7 @@ def _worlds():
     return [
         ("office", sim.office(), {"step_m": 4.0}),
         ("webots_outdoor", sim.webots_outdoor(), {"step_m": 10.0}),
-        ("planetary", sim.planetary(), {"step_m": 10.0, "max_moves": 150}),
+        ("planetary", sim.planetary(), {"step_m": 10.0, "max_moves": 250}),
     ]
 
 
@@ -42,21 +42,37 @@ def run_compare(seed: int = 0) -> list:
     from bubble_explore.config import ExploreConfig
 
     rows = []
-    for name, world, opts in _worlds():
+    cache = {}  # the baseline does not depend on the variant: run it once per world
+    for (name, world, opts), variant in [(w, v) for w in _worlds() for v in ("thesis", "seen")]:
         cfg = ExploreConfig()
         cfg.explorer.step_m = opts["step_m"]
+        # thesis: depth-first with the thesis' pruning (3.3.4); seen: also prune directions
+        # into ground already seen (beyond the thesis)
+        cfg.explorer.prune_seen = 0.9 if variant == "seen" else None
         cfg.explorer.max_moves = opts.get("max_moves", 400)
         cfg.frontier.max_goals = opts.get("max_moves", 400)
         t0 = time.perf_counter()
-        r = compare_one(world, tuple(world.starts[0]), cfg, seed, curve_every=2)
+        r = compare_one(world, tuple(world.starts[0]), cfg, seed, curve_every=2,
+                        frontier_cache=cache)  # fmt: skip
         r["world"] = name
+        r["variant"] = variant
         r["step_m"] = opts["step_m"]
+        r["bubble_path_to_last_new_place_m"] = _path_to_last_new(r["curves"]["bubble"])
         r["wall_s"] = time.perf_counter() - t0
         target = 0.95 * r["frontier"]["true_coverage_m2"]
         r["bubble_path_to_95pct_of_baseline_m"] = _path_to(r["curves"]["bubble"], target)
         rows.append(r)
         print(f"compare {name}: {r['ratios']}", file=sys.stderr)
     return rows
+
+
+def _path_to_last_new(curve):
+    """Path length when the coverage last grew (before the walk home to the mother node)."""
+    best, at = -1.0, 0.0
+    for length, m2, _ in curve:
+        if m2 > best + 1e-9:
+            best, at = m2, length
+    return at
 
 
 def _path_to(curve, area):
@@ -152,17 +168,20 @@ def _md(res: dict) -> str:
                  "31, -30..0 deg, 30 m); frontier grid at 0.1 m with true poses.")  # fmt: skip
     lines.append("")
     lines.append(
-        "| world | step m | bubble cover | frontier cover | cover ratio | bubble path m | "
-        "frontier path m | bubble path to 95 % of baseline | compute x | memory x |"
+        "| world | variant | step m | places | bubble cover | frontier cover | cover ratio | "
+        "bubble path m | frontier path m | bubble path to last gain m | bubble path to 95 % of "
+        "baseline m | compute x | memory x |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in res["compare"]:
         b, f, q = r["bubble"], r["frontier"], r["ratios"]
         p95 = r["bubble_path_to_95pct_of_baseline_m"]
         lines.append(
-            f"| {r['world']} | {r['step_m']:g} | {b['covered_fraction']:.3f} | "
-            f"{f['covered_fraction']:.3f} | {q['coverage_ratio']:.3f} | {b['path_length_m']:.0f} | "
-            f"{f['path_length_m']:.0f} | {'-' if p95 is None else f'{p95:.0f}'} | "
+            f"| {r['world']} | {r['variant']} | {r['step_m']:g} | {b['places']} | "
+            f"{b['covered_fraction']:.3f} | {f['covered_fraction']:.3f} | "
+            f"{q['coverage_ratio']:.3f} | {b['path_length_m']:.0f} | {f['path_length_m']:.0f} | "
+            f"{r['bubble_path_to_last_new_place_m']:.0f} | "
+            f"{'-' if p95 is None else f'{p95:.0f}'} | "
             f"{q['compute_speedup']:.0f} | {q['memory_ratio']:.1f} |"
         )
     lines += ["", "Per-start detail:", "", compare_table(res["compare"])]

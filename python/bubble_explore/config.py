@@ -80,8 +80,13 @@ class ExplorerConfig(_Strict):
     pose_correction: Literal["none", "align"] = "align"
     max_moves: int = Field(400, ge=1)
     min_utility: float = Field(0.0, ge=0, description="candidates below are ignored")
-    pan_window_deg: float = Field(
-        0.0, ge=0, description="free-range corridor: 0 = robot width only"
+    prune_seen: Optional[float] = Field(  # noqa: UP045 (pydantic evaluates it on 3.9)
+        None,
+        gt=0,
+        le=1,
+        description="beyond the thesis: prune a direction when the ground a bubble at its target "
+        "would see (a disc of the reach of this place's ring) is already seen by at least this "
+        "fraction (None: off, the thesis' rule only)",
     )
 
 

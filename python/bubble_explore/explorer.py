@@ -439,7 +439,7 @@ class Explorer:
         i = self.current
         p = self.map.place(i)
         while True:  # local step: best unexplored direction with room to move
-            self.map.prune(i, ex.step_m, ex.margin_m)
+            self._prune(i)
             k = self.map.best_candidate(i, lambda n, c: self._utility(n, c))
             if k is None:
                 break
@@ -481,6 +481,42 @@ class Explorer:
                 goal=int(goal),
             )
 
+    def _prune(self, i: int) -> None:
+        """3.3.4 (directions to known places), and with ``prune_seen`` the directions whose
+        target lies in ground the map has already seen."""
+        ex = self.config.explorer
+        self.map.prune(i, ex.step_m, ex.margin_m)
+        if ex.prune_seen is None:
+            return
+        seen = self._seen_area()
+        if seen is None:
+            return
+        from shapely.geometry import Point
+
+        place = self.map.place(i)
+        if place.footprint is None:
+            return
+        # what a bubble at the target would see: a disc of the reach of this place's ground
+        # ring in its open directions (90th percentile of the ring's distances)
+        ring = np.hypot(*(np.asarray(place.footprint, float) - place.c).T)
+        rad = float(np.percentile(ring, 90))
+        for k in self.map.place(i).unexplored():
+            t = self.map.predicted_target(i, k, ex.step_m, ex.margin_m)
+            disc = Point(float(t[0]), float(t[1])).buffer(rad, quad_segs=8)
+            if disc.intersection(seen).area >= ex.prune_seen * disc.area:
+                self.map.place(i).candidates[k].status = Status.PRUNED
+
+    def _seen_area(self):
+        """Union of the places' ground rings (map frame), cached by node count."""
+        n = len(self.map)
+        if getattr(self, "_seen_n", -1) != n:
+            from shapely.ops import unary_union
+
+            polys = coverage_polygons(self.map)
+            self._seen = unary_union(polys) if polys else None
+            self._seen_n = n
+        return self._seen
+
     def _backtrack_goal(self) -> int | None:
         i = self.current
         ex = self.config.explorer
@@ -489,7 +525,7 @@ class Explorer:
         if ex.backtrack == "skip":
             while self.stack:
                 top = self.stack[-1]
-                self.map.prune(top, ex.step_m, ex.margin_m)
+                self._prune(top)
                 if self.map.place(top).unexplored():
                     break
                 self.stack.pop()

@@ -251,3 +251,22 @@ def test_explore_returns_paths_graph_and_metrics():
     assert m["true_coverage_m2"] == pytest.approx(m["covered_fraction"] * free)
     assert m["path_length_m"] > 0 and m["time_s"] > 0
     assert m["coverage_m2"] > 0.5 * free  # thesis-style area from the map frame
+
+
+def test_prune_seen_drops_directions_into_seen_ground_only():
+    # the robot has seen a 30 m disc around the mother; a second place 10 m east sees the same
+    from bubble_explore.topomap import Candidate
+
+    cfg = _cfg(step=10.0, tau_p=4.0)
+    cfg.explorer.prune_seen = 0.9
+    ex = Explorer(cfg, (0, 0, 0))
+    ang = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    ring = np.stack([30 * np.cos(ang), 30 * np.sin(ang)], 1).astype(np.float32)
+    a = ex.map.add_place((0, 0, 0), footprint=ring)
+    b = ex.map.add_place((-40, 0, 0), footprint=ring + np.float32([-40, 0]))
+    ex.map.place(a).candidates = [Candidate(0.0, 1.0), Candidate(math.pi, 1.0)]
+    ex._prune(a)
+    st = [c.status for c in ex.map.place(a).candidates]
+    # east: a 30 m disc 10 m east is 1/3 unseen -> kept; west: between two seen discs -> pruned
+    assert st == [Status.UNEXPLORED, Status.PRUNED]
+    assert b != a

@@ -183,7 +183,9 @@ def dump_config_cmd(out: Path = typer.Option(None, help="write here instead of s
         out.write_text(text)
 
 
-def compare_one(world, start, cfg, seed: int = 0, curve_every: int = 1) -> dict:
+def compare_one(
+    world, start, cfg, seed: int = 0, curve_every: int = 1, frontier_cache=None
+) -> dict:
     """The bubble explorer and the nearest-frontier baseline from the same start with the same
     robot and sensor. Returns both metrics and the coverage-vs-path curves."""
     from bubble_explore.explorer import SimBackend, explore, true_coverage
@@ -191,8 +193,14 @@ def compare_one(world, start, cfg, seed: int = 0, curve_every: int = 1) -> dict:
 
     res = explore(world, starts=[start], seed=seed, config=cfg)
     ex = res.runs[0].explorer
-    be = SimBackend(world, start, cfg, seed, hokuyo=cfg.sensor.mode == "hokuyo")
-    fr = run_frontier(cfg, be, world.bounds, start, seed=seed)
+    key = (id(world), tuple(start), seed)
+    if frontier_cache is not None and key in frontier_cache:
+        fr = frontier_cache[key]
+    else:
+        be = SimBackend(world, start, cfg, seed, hokuyo=cfg.sensor.mode == "hokuyo")
+        fr = run_frontier(cfg, be, world.bounds, start, seed=seed)
+        if frontier_cache is not None:
+            frontier_cache[key] = fr
 
     def curve(poses, lengths):
         out = []
