@@ -10,6 +10,7 @@ from bubble_explore.team import (
     PositionIndex,
     explore_team,
     open_field,
+    planetary_field,
     simulate,
     thesis_direct_utility,
     thesis_log_utility,
@@ -204,3 +205,17 @@ def test_coverage_raster_matches_exact_disks_and_grows():
     idx = PositionIndex(cell=5.0)
     idx.add(allp)
     np.testing.assert_array_equal(idx.any_within(q[clear], 5.0), d[clear] <= 5.0)
+
+
+def test_survivors_take_over_the_work_a_dead_robot_left():
+    world = planetary_field(0)
+    starts = [(-17.4, 10.5), (-19.2, -76.4), (13.4, -93.4)]
+    ok = explore_team(world, starts, seed=2)
+    res = explore_team(world, starts, seed=2, faults=Faults(deaths={1: "30%"}))
+    took = [len(r.attempted) for r in res.run.records]
+    assert took[1] == 0 and sum(took) > 0  # the others went for its open targets
+    assert res.metrics["true_coverage_m2"] >= 0.95 * ok.metrics["true_coverage_m2"]
+    # Without the hand-over the team loses part of the dead robot's region.
+    off = explore_team(world, starts, seed=2, faults=Faults(deaths={1: "30%"}, handover=False))
+    assert off.metrics["true_coverage_m2"] < res.metrics["true_coverage_m2"]
+    assert all(len(r.attempted) == 0 for r in off.run.records)

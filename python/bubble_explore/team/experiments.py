@@ -72,9 +72,19 @@ def _summ(values):
     return {"mean": round(float(v.mean()), 3), "std": round(float(v.std()), 3)}
 
 
-def single_reference(world, starts, strategy="independent", seed=0, params=None):
+_SINGLE_CACHE: dict = {}
+
+
+def _single(world, start, seed, params):
+    key = (id(world), tuple(start), seed, repr(params))
+    if key not in _SINGLE_CACHE:
+        _SINGLE_CACHE[key] = explore_team(world, [start], "independent", seed=seed, params=params)
+    return _SINGLE_CACHE[key]
+
+
+def single_reference(world, starts, seed=0, params=None):
     """Single-robot runs from each start (mission time, true coverage), averaged."""
-    runs = [explore_team(world, [st], "independent", seed=seed, params=params) for st in starts]
+    runs = [_single(world, st, seed, params) for st in starts]
     return {
         "mission_time_s": float(np.mean([r.metrics["mission_time_s"] for r in runs])),
         "true_coverage_m2": float(np.mean([r.metrics["true_coverage_m2"] for r in runs])),

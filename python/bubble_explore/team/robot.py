@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from shapely.geometry import Polygon
 
 from bubble_explore.team.field import Field2D
 
@@ -166,16 +167,20 @@ class StandInRobot:
         """Scan at the current place; create a node or close a loop (3.15). Returns the node id."""
         ranges = self._scan()
         self.coverage_polys.append(self.world.visible_polygon(self.true, self.p.coverage_radius))
-        off = self.est - self.true
-        self.coverage_polys_est.append(_translate(self.coverage_polys[-1], off))
         known = self._known_node(self.est)
         if known is not None:
+            # A known place: the robot recognizes it and re-localizes on it (3.2.2); its
+            # thesis-style area was counted when the node was made.
+            self.coverage_polys_est.append(Polygon())
+            self.est = self.nodes[known].est.copy()
+            self.path_est[-1] = self.est.copy()
             if self.at is not None and self.at != known:
                 self._add_edge(self.at, known)
             self.at = known
             if not self.stack or self.stack[-1] != known:
                 self.stack.append(known)
             return known
+        self.coverage_polys_est.append(_translate(self.coverage_polys[-1], self.est - self.true))
         node = Node(
             len(self.nodes), self.est.copy(), self.true.copy(), ranges.copy(), parent=self.at
         )
@@ -250,6 +255,25 @@ class StandInRobot:
         if not np.any(np.isfinite(s)):
             return None
         return idx[int(np.argmax(np.where(np.isfinite(s), s, -np.inf)))]
+
+    def open_targets(self, limit: int = 12) -> list:
+        """Planned places of the unexplored candidates on its stack (nearest first)."""
+        out = []
+        for n in dict.fromkeys(reversed(self.stack)):
+            for c in self.nodes[n].candidates:
+                if c.status == UNEXPLORED:
+                    out.append(c.target)
+        out.sort(key=lambda t: float(np.hypot(*(t - self.est))))
+        return out[:limit]
+
+    def knows_place(self, xy) -> bool:
+        return self._known_node(xy) is not None
+
+    def goto(self, target) -> Move:
+        """Take over work another robot left: drive to ``target`` and explore from there."""
+        self.finished = False
+        self.stack = []
+        return self._plan("handover", self.at, None, np.asarray(target, dtype=float), None)
 
     def _plan(self, kind, node, cand, target, to_node) -> Move:
         d = target - self.est

@@ -9,6 +9,12 @@ Messages to each other robot are dropped with probability ``loss`` and arrive af
 plus an exponential delay of mean ``delay``. A robot that dies stops where it is (part-way along
 its move) and says nothing more; what it mapped stays in the team map. The team has finished when
 every robot has stopped (finished its depth-first traversal, or died).
+
+Hand-over (beyond the thesis, ``Faults.handover``): messages also carry the sender's open targets
+(its unexplored candidates) and whether it is done. A robot that has finished waits, waking every
+silence / 3 s, while a teammate is neither done nor silent; when one has been silent for
+``silence`` s, its open targets are orphans, and the idle robot drives to the nearest one that is
+not covered, claimed or tried, and explores depth first from there.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import numpy as np
 
 from bubble_explore.team.field import Field2D
 from bubble_explore.team.robot import RobotParams, StandInRobot
-from bubble_explore.team.strategies import TeamKnowledge, make_strategy
+from bubble_explore.team.strategies import _DISK, TeamKnowledge, make_strategy
 
 
 @dataclass
@@ -35,8 +41,9 @@ class Faults:
     delay: float = 0.0
     base_delay: float = 0.05
     deaths: dict = field(default_factory=dict)
-    silence: float = 600.0
+    silence: float = 300.0
     piggyback: int = 3
+    handover: bool = True
 
     def __post_init__(self):
         if not 0.0 <= self.loss < 1.0:
@@ -59,6 +66,14 @@ class RobotRecord:
     dead: bool = False
     scan_times: list = field(default_factory=list)
     decision_s: list = field(default_factory=list)
+    idle_since: float | None = None
+    attempted: list = field(default_factory=list)  # orphan goals it went for
+
+    def knowledge_done_by(self, kn, now: float, silence: float) -> bool:
+        """Whether the robot holding ``kn`` may stop waiting for this one: it said it was done,
+        or it has been silent for ``silence`` s (dead or cut off: its orphans were looked at)."""
+        j = self.robot.id
+        return kn.done.get(j, False) or now - kn.heard_at.get(j, 0.0) > silence
 
 
 @dataclass
@@ -71,6 +86,40 @@ class TeamRun:
     messages_sent: int
     messages_lost: int
     events: int
+
+
+def _orphan_goal(rec, recs, now, silence, min_novelty: float = 0.2):
+    """The nearest unexplored target a silent robot left, not covered, claimed or tried yet."""
+    kn = rec.knowledge
+    robot = rec.robot
+    best, best_d = None, np.inf
+    own = np.array([n.est for n in robot.nodes]) if robot.nodes else np.zeros((0, 2))
+    for j, targets in kn.open_targets.items():
+        if j == robot.id or kn.done.get(j, False) or not targets:
+            continue
+        if now - kn.heard_at.get(j, 0.0) <= silence:
+            continue  # still alive: its work
+        for t in targets:
+            t = np.asarray(t, dtype=float)
+            if any(np.hypot(*(t - a)) < 1.0 for a in rec.attempted):
+                continue
+            disk = t + kn.coverage_radius * _DISK
+            seen = kn.covered.covered(disk)
+            if len(own):  # and by its own places
+                d2 = ((disk[:, None, :] - own[None, :, :]) ** 2).sum(axis=2)
+                seen |= d2.min(axis=1) <= kn.coverage_radius**2
+            if seen.mean() > 1.0 - min_novelty:
+                continue  # the team has seen most of the ground around it
+            if any(
+                np.hypot(*(t - c[0])) < kn.coverage_radius for o, c in kn.claims.items() if o != j
+            ):
+                continue
+            if robot.knows_place(t):
+                continue
+            d = float(np.hypot(*(t - robot.est)))
+            if d < best_d:
+                best, best_d = t, d
+    return best
 
 
 def simulate(
@@ -105,7 +154,13 @@ def simulate(
         for r, t in rel.items():
             deaths[r] = float(t[:-1]) / 100.0 * base.mission_time
         faults = Faults(
-            faults.loss, faults.delay, faults.base_delay, deaths, faults.silence, faults.piggyback
+            faults.loss,
+            faults.delay,
+            faults.base_delay,
+            deaths,
+            faults.silence,
+            faults.piggyback,
+            faults.handover,
         )
     ss = np.random.default_rng(seed).bit_generator.seed_seq
     child = ss.spawn(len(starts) + 1)
@@ -151,6 +206,8 @@ def simulate(
                 kn.receive_position(msg["from"], sq, xy, now)
             if msg["claim"] is not None:
                 kn.receive_claim(msg["from"], msg["claim"][0], msg["claim"][1], now)
+            kn.open_targets[msg["from"]] = msg["open"]
+            kn.done[msg["from"]] = msg["done"]
             continue
         rec = recs[data]
         if rec.dead or rec.stopped_at is not None:
@@ -167,32 +224,53 @@ def simulate(
             rec.dead = True
             rec.stopped_at = now
             continue
-        # "ready": arrived (or started) and scanned.
-        if rec.pending is not None:
-            robot.travel(rec.pending)
-            rec.pending = None
-        robot.sense()
-        rec.scan_times.append(now)
-        if rec.positions and robot.moves > 0:
-            rec.seq += 1
-            rec.positions.append((rec.seq, robot.est.copy()))
         kn = rec.knowledge
-        kn.forget_silent(now, faults.silence)
-        t0 = _time.perf_counter()
-        move = robot.decide(lambda o, tg, b, _kn=kn: strat.scores(o, tg, b, _kn))
-        rec.decision_s.append(_time.perf_counter() - t0)
+        if kind == "ready":  # arrived (or started) and scanned
+            if rec.pending is not None:
+                robot.travel(rec.pending)
+                rec.pending = None
+            robot.sense()
+            rec.scan_times.append(now)
+            if rec.positions and robot.moves > 0:
+                rec.seq += 1
+                rec.positions.append((rec.seq, robot.est.copy()))
+            kn.forget_silent(now, faults.silence)
+            t0 = _time.perf_counter()
+            move = robot.decide(lambda o, tg, b, _kn=kn: strat.scores(o, tg, b, _kn))
+            rec.decision_s.append(_time.perf_counter() - t0)
+        else:  # "wake": an idle robot looks again for work left by silent robots
+            kn.forget_silent(now, faults.silence)
+            move = None
+        if move is None and faults.handover and hasattr(robot, "goto"):
+            goal = _orphan_goal(rec, recs, now, faults.silence)
+            if goal is not None:
+                rec.attempted.append(goal)
+                move = robot.goto(goal)
         claim = None
         if move is not None:
             rec.pending = move
             rec.departed = now
+            rec.idle_since = None
             claim = (rec.seq + 1, move.target.copy())
             push(now + move.duration, "ready", data)
         else:
-            rec.stopped_at = now
+            if rec.idle_since is None:
+                rec.idle_since = now
+            waiting = faults.handover and hasattr(robot, "goto")
+            if waiting and any(
+                not o.knowledge_done_by(kn, now, faults.silence) for o in recs if o is not rec
+            ):
+                push(now + faults.silence / 3.0, "wake", data)
+            else:
+                rec.stopped_at = rec.idle_since
+            # (an idle robot says again that it is done at every wake: a heartbeat)
+        open_ = robot.open_targets() if hasattr(robot, "open_targets") else []
         msg = {
             "from": data,
             "positions": [(s, xy.copy()) for s, xy in rec.positions[-(faults.piggyback + 1) :]],
             "claim": claim,
+            "open": [t.copy() for t in open_],
+            "done": move is None,
         }
         for k in range(len(recs)):
             if k == data:
@@ -204,5 +282,7 @@ def simulate(
             d = faults.base_delay + (msg_rng.exponential(faults.delay) if faults.delay > 0 else 0.0)
             push(now + d, "deliver", (k, msg))
 
-    mission = max((r.stopped_at if r.stopped_at is not None else now) for r in recs)
+    mission = max(
+        (r.stopped_at if r.stopped_at is not None else (r.idle_since or now)) for r in recs
+    )
     return TeamRun(world, recs, strat.name, faults, float(mission), sent, lost, events)

@@ -35,6 +35,8 @@ class TeamKnowledge:
     heard_at: dict = field(default_factory=dict)  # j -> receive time of the latest message
     seq: dict = field(default_factory=dict)  # j -> set of position sequence numbers received
     claims: dict = field(default_factory=dict)  # j -> (target xy, claim seq)
+    open_targets: dict = field(default_factory=dict)  # j -> its unexplored targets (hand-over)
+    done: dict = field(default_factory=dict)  # j -> it said it has finished
     previous: PositionIndex = None  # earlier positions of the others (the product of eq. 4.1)
     seen: PositionIndex = None  # every position of the others
     covered: CoverageRaster = None  # their disks of the coverage radius (coverage strategy)
