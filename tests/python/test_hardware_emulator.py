@@ -260,3 +260,48 @@ def test_turn_scan_backend_drives_and_senses_on_the_emulators():
     assert math.remainder(a1 - a0, 2 * math.pi) == pytest.approx(0.3, abs=0.03)
     # Forward (pan 0) the corridor is open along +x; the bubble saw the wall behind at x = 0.
     assert obs.ranges[0, 512] == pytest.approx(x0, abs=0.1)
+
+
+def test_mmw_ascii_board_drives_and_reports_odometry(robot):
+    board = em.MmwEmulator(robot.robot).start()
+    logs = []
+    c = jg.MmwClient("127.0.0.1", board.port, log=lambda lv, m: logs.append(m))
+    c.start()
+    try:
+        assert wait_for(lambda: c.connected and c.encoders is not None)
+        assert not board.estop  # the client released the e-stop
+        x0, y0, a0 = robot.robot.truth()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 1.0:
+            c.drive(0.4, -0.2)
+            time.sleep(0.05)
+        c.stop()
+        assert wait_for(lambda: robot.robot.v == 0.0)
+        time.sleep(0.3)
+        x, y, a = robot.robot.truth()
+        left, right = board.commands[-2][1:]
+        assert left > right > 0  # turning right: the left track faster, both forward
+        assert board.pings > 0
+        dx, dy = x - x0, y - y0
+        lx = dx * math.cos(a0) + dy * math.sin(a0)
+        ly = -dx * math.sin(a0) + dy * math.cos(a0)
+        assert math.hypot(dx, dy) > 0.3
+        assert c.odom.x == pytest.approx(lx, abs=0.005) and c.odom.y == pytest.approx(ly, abs=0.005)
+        assert c.odom.theta == pytest.approx(a - a0, abs=0.005)
+        # A link loss: the client notices, reconnects and keeps its odometry.
+        board.faults.disconnect(1.5)
+        assert wait_for(lambda: not c.connected, 4.0)
+        assert wait_for(lambda: c.connected, 6.0)
+        assert c.odom.x == pytest.approx(lx, abs=0.005)
+        assert any("mmw link lost" in m for m in logs)
+    finally:
+        c.close()
+        board.close()
+
+
+def test_mmw_twist_mixing_roundtrip():
+    p = jg.JaguarParams()
+    for v, w in [(0.5, 0.0), (0.0, 0.4), (-0.3, 0.2), (1.0, -0.4)]:
+        left, right = jg.mmw_twist_powers(v, w, p)
+        assert jg.mmw_powers_to_twist(left, right, p) == pytest.approx((v, w), abs=2e-3)
+    assert jg.wrap_delta(5, 2**32 - 3, bits=32) == 8

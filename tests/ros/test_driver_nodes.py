@@ -172,3 +172,49 @@ def test_link_loss_stop_reconnect_and_drive_again(stack):
     assert math.hypot(x1 - x0, y1 - y0) > 0.15
     log = stack["procs"].log("jaguar_base")
     assert "link lost" in log and "link up" in log
+
+
+def test_jaguar_base_over_the_ascii_mmw_board(roscore, rosnode, procs):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+
+    emu = em.RobotEmulator(em.room(), pose=(1.0, -1.0, 0.5), mmw_port=0).start()
+    try:
+        procs.start(
+            "jaguar_mmw",
+            "rosrun",
+            "bubble_explore_driver",
+            "jaguar_base",
+            "__ns:=/r1",
+            "_robot_ip:=127.0.0.1",
+            f"_port:={emu.mmw.port}",
+            "_protocol:=mmw",
+        )
+        odom = Latest()
+        sub = rosnode.Subscriber("/r1/odom", Odometry, odom)
+        pub = rosnode.Publisher("/r1/cmd_vel", Twist, queue_size=5)
+        assert wait_for(lambda: odom.count > 5 and pub.get_num_connections() > 0, 20.0), procs.log(
+            "jaguar_mmw"
+        )
+        x0, y0, a0 = emu.robot.truth()
+        p0 = odom.msg.pose.pose
+        last = drive({"pub": pub, "Twist": Twist}, 0.3, 0.2, 1.5)
+        assert wait_for(lambda: emu.robot.v == 0.0 and emu.robot.w == 0.0, 2.0)
+        stops = [t for t, lf, rt in emu.mmw.commands if t > last and lf == 0 and rt == 0]
+        assert stops and stops[0] - last < 0.5  # the watchdog, over the ASCII board too
+        time.sleep(0.3)
+        x, y, a = emu.robot.truth()
+        p1 = odom.msg.pose.pose
+        th0 = yaw(p0.orientation)
+        ddx, ddy = p1.position.x - p0.position.x, p1.position.y - p0.position.y
+        odo = (
+            ddx * math.cos(th0) + ddy * math.sin(th0),
+            -ddx * math.sin(th0) + ddy * math.cos(th0),
+        )
+        tdx, tdy = x - x0, y - y0
+        tru = (tdx * math.cos(a0) + tdy * math.sin(a0), -tdx * math.sin(a0) + tdy * math.cos(a0))
+        assert math.hypot(tdx, tdy) > 0.3
+        assert odo == pytest.approx(tru, abs=0.01)
+        sub.unregister()
+    finally:
+        emu.close()

@@ -20,6 +20,7 @@ def emulate(
     jaguar_port: int = typer.Option(10001, help="UDP port of robot 0's board (0: any free port)."),
     hokuyo_port: int = typer.Option(10002, help="TCP port of robot 0's laser (0: any free port)."),
     port_stride: int = typer.Option(10, help="Port offset between consecutive robots."),
+    mmw_port: int = typer.Option(-1, help="TCP port of robot 0's ASCII MMW board (-1: none)."),
     loss: float = typer.Option(0.0, min=0.0, max=1.0, help="Fraction of packets/scans dropped."),
     corruption: float = typer.Option(0.0, min=0.0, max=1.0, help="Fraction with one bit flipped."),
     delay: float = typer.Option(0.0, min=0.0, help="Extra latency of every reply, seconds."),
@@ -48,6 +49,7 @@ def emulate(
         hokuyo_port=hokuyo_port,
         port_stride=port_stride,
         seed=seed,
+        mmw_port=None if mmw_port < 0 else mmw_port,
         encoder_noise=encoder_noise,
         range_noise=range_noise,
     )
@@ -60,6 +62,8 @@ def emulate(
             "jaguar_port": e.jaguar.port,
             "hokuyo_port": e.hokuyo.port,
         }
+        if e.mmw is not None:
+            info["mmw_port"] = e.mmw.port
         typer.echo(json.dumps(info), err=False)
     t0 = time.monotonic()
     fired = False

@@ -433,6 +433,119 @@ class JaguarEmulator:
                     self._send(enc.encode())
 
 
+# --- ASCII (MMW) board emulator ------------------------------------------------------------------
+
+
+class MmwEmulator:
+    """TCP server emulating the later Jaguar 4x4 ASCII board: ``MMW !M <l> <r>`` (right inverted),
+    ``MMW !EX`` e-stop, ``MMW !MG`` release (needed before driving), ``PING``; streams
+    ``MM0 C=<left>:<right>`` encoder counts (32-bit, right inverted) and ``MM0 V=...`` at ``rate``.
+    ``commands`` records (time, left, right) of every motor command obeyed."""
+
+    def __init__(
+        self,
+        robot: EmulatedRobot,
+        host: str = LOOPBACK,
+        port: int = 0,
+        rate: float = 20.0,
+        faults: Faults | None = None,
+    ):
+        self.robot = robot
+        self.rate = rate
+        self.faults = faults or Faults()
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind((host, port))
+        self.server.listen(2)
+        self.server.settimeout(0.05)
+        self.address = self.server.getsockname()
+        self.commands: deque = deque(maxlen=10000)
+        self.estop = True
+        self.pings = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._accept, daemon=True, name="mmw-emulator")
+
+    @property
+    def port(self) -> int:
+        return self.address[1]
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self.server.close()
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self.server.accept()
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            if self.faults.down:
+                conn.close()
+                continue
+            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+
+    def _handle(self, line: str) -> None:
+        parts = line.split()
+        if line == "PING":
+            self.pings += 1
+        elif parts[:2] == ["MMW", "!EX"]:
+            self.estop = True
+            self.robot.set_command(0.0, 0.0)
+        elif parts[:2] == ["MMW", "!MG"]:
+            self.estop = False
+        elif parts[:2] == ["MMW", "!M"] and len(parts) == 4:
+            try:
+                left, right = int(parts[2]), -int(parts[3])
+            except ValueError:
+                return
+            if self.estop:
+                return
+            self.commands.append((time.monotonic(), left, right))
+            self.robot.set_command(*jg.mmw_powers_to_twist(left, right, self.robot.params))
+
+    def _serve(self, conn: socket.socket) -> None:
+        conn.settimeout(0.01)
+        buf = bytearray()
+        next_tx = time.monotonic()
+        try:
+            while not self._stop.is_set() and not self.faults.down:
+                try:
+                    data = conn.recv(1024)
+                    if not data:
+                        break
+                    buf += data
+                except socket.timeout:
+                    pass
+                while b"\n" in buf:
+                    i = buf.index(b"\n")
+                    self._handle(bytes(buf[:i]).decode("ascii", "replace").strip())
+                    del buf[: i + 1]
+                now = time.monotonic()
+                if now >= next_tx:
+                    next_tx = now + 1.0 / self.rate
+                    with self.robot.lock:
+                        counts = [int(round(v)) for v in self.robot.enc]
+                    left = self.robot.params.left_sign * counts[0]
+                    right = -self.robot.params.right_sign * counts[1]
+                    for line in (f"MM0 C={left}:{right}\r\n", "MM0 V=245:120:50\r\n"):
+                        out = self.faults.apply(line.encode("ascii"))
+                        if out is not None:
+                            conn.sendall(out)
+        except OSError:
+            pass
+        finally:
+            self.robot.set_command(0.0, 0.0)
+            conn.close()
+
+
 # --- Hokuyo emulator ---------------------------------------------------------------------------
 
 
@@ -683,8 +796,11 @@ class RobotEmulator:
         encoder_noise: float = 0.0,
         range_noise: float = 0.0,
         seed: int = 0,
+        mmw_port: int | None = None,
     ):
         self.robot = EmulatedRobot(world, pose, params, encoder_noise=encoder_noise, seed=seed)
+        # The ASCII board (second transport), when asked for: TCP on mmw_port (0: any free port).
+        self.mmw = None if mmw_port is None else MmwEmulator(self.robot, host, mmw_port)
         self.jaguar = JaguarEmulator(self.robot, host, jaguar_port, faults=jaguar_faults)
         self.hokuyo = HokuyoEmulator(
             self.robot,
@@ -701,6 +817,8 @@ class RobotEmulator:
     def start(self):
         self.jaguar.start()
         self.hokuyo.start()
+        if self.mmw is not None:
+            self.mmw.start()
         self._thread.start()
         return self
 
@@ -710,11 +828,15 @@ class RobotEmulator:
             self._thread.join(timeout=2.0)
         self.jaguar.close()
         self.hokuyo.close()
+        if self.mmw is not None:
+            self.mmw.close()
 
     def disconnect(self, seconds: float) -> None:
         """Both devices go away for ``seconds`` (a link loss)."""
         self.jaguar.faults.disconnect(seconds)
         self.hokuyo.faults.disconnect(seconds)
+        if self.mmw is not None:
+            self.mmw.faults.disconnect(seconds)
 
     def _physics(self) -> None:
         dt = 1.0 / self.physics_rate
@@ -740,6 +862,7 @@ def start_robots(
     port_stride: int = 10,
     seed: int = 0,
     poses=None,
+    mmw_port: int | None = None,
     **kwargs,
 ) -> list[RobotEmulator]:
     """Start ``n`` robot emulators in one world. Robot i listens on ``jaguar_port + i *
@@ -762,5 +885,10 @@ def start_robots(
             pose = (x, y + 0.8 * i, a)
         jp = jaguar_port + i * port_stride if jaguar_port else 0
         hp = hokuyo_port + i * port_stride if hokuyo_port else 0
-        robots.append(RobotEmulator(world, pose, host, jp, hp, seed=seed + 7 * i, **kwargs).start())
+        mp = None if mmw_port is None else (mmw_port + i * port_stride if mmw_port else 0)
+        robots.append(
+            RobotEmulator(
+                world, pose, host, jp, hp, seed=seed + 7 * i, mmw_port=mp, **kwargs
+            ).start()
+        )
     return robots

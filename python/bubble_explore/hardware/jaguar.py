@@ -373,6 +373,12 @@ def wrap_delta16(new: int, old: int) -> int:
     return ((new - old + 0x8000) & 0xFFFF) - 0x8000
 
 
+def wrap_delta(new: int, old: int, bits: int = 16) -> int:
+    """Signed difference of two ``bits``-bit counters, the shorter way round."""
+    half = 1 << (bits - 1)
+    return ((new - old + half) & ((1 << bits) - 1)) - half
+
+
 @dataclass
 class TrackOdometry:
     """Dead reckoning from the two track encoders (differential drive).
@@ -387,6 +393,7 @@ class TrackOdometry:
     theta: float = 0.0
     v: float = 0.0
     w: float = 0.0
+    bits: int = 16  # encoder counter width (the ASCII board reports 32-bit counts)
     _last: tuple[int, int] | None = None
     _last_t: float | None = None
 
@@ -402,8 +409,8 @@ class TrackOdometry:
             self._last_t = stamp
             return self.x, self.y, self.theta
         p = self.params
-        dl = p.left_sign * wrap_delta16(left_count, self._last[0]) * p.metres_per_count
-        dr = p.right_sign * wrap_delta16(right_count, self._last[1]) * p.metres_per_count
+        dl = p.left_sign * wrap_delta(left_count, self._last[0], self.bits) * p.metres_per_count
+        dr = p.right_sign * wrap_delta(right_count, self._last[1], self.bits) * p.metres_per_count
         self._last = (left_count, right_count)
         ds = 0.5 * (dr + dl)
         dth = (dr - dl) / p.track
@@ -439,14 +446,32 @@ MMW_RELEASE = b"MMW !MG\r\n"
 MMW_PING = b"PING\r\n"
 
 
-def mmw_twist_command(v: float, w: float, params: JaguarParams, full_scale: int = 1000) -> bytes:
-    """Mix a twist into left/right track powers for the ASCII board (right side inverted)."""
+def _mmw_track_max(params: JaguarParams) -> float:
+    """Track speed (m/s) at full power: enough for the limits in v and w at once."""
+    return params.max_linear + 0.5 * params.max_angular * params.track
+
+
+def mmw_twist_powers(v: float, w: float, params: JaguarParams, full_scale: int = 1000):
+    """(left, right) powers in -full_scale..full_scale for a clamped twist (right not inverted)."""
     v, w = clamp_twist(v, w, params)
+    top = _mmw_track_max(params)
     vl = v - 0.5 * w * params.track
     vr = v + 0.5 * w * params.track
-    scale = full_scale / (params.max_linear + 0.5 * params.max_angular * params.track)
-    left = int(round(max(-1.0, min(1.0, vl * scale / full_scale)) * full_scale))
-    right = int(round(max(-1.0, min(1.0, vr * scale / full_scale)) * full_scale))
+    left = int(round(max(-1.0, min(1.0, vl / top)) * full_scale))
+    right = int(round(max(-1.0, min(1.0, vr / top)) * full_scale))
+    return left, right
+
+
+def mmw_powers_to_twist(left: int, right: int, params: JaguarParams, full_scale: int = 1000):
+    """Inverse of :func:`mmw_twist_powers` (``right`` not inverted), as the emulator models it."""
+    top = _mmw_track_max(params)
+    vl, vr = left / full_scale * top, right / full_scale * top
+    return 0.5 * (vl + vr), (vr - vl) / params.track
+
+
+def mmw_twist_command(v: float, w: float, params: JaguarParams, full_scale: int = 1000) -> bytes:
+    """Mix a twist into left/right track powers for the ASCII board (right side inverted)."""
+    left, right = mmw_twist_powers(v, w, params, full_scale)
     return mmw_motor_command(left, -right)
 
 
@@ -633,3 +658,151 @@ class JaguarClient:
                     self._send(ack_packet())
                 next_retry = now + backoff
                 backoff = min(self.backoff_max, backoff * 2.0)
+
+
+class MmwClient:
+    """TCP client for the ASCII board (later Jaguar 4x4): the same face as :class:`JaguarClient`
+    (``drive``, ``stop``, ``odom``, ``connected``, ``on_odometry``), so jaguar_base can use either.
+
+    Releases the e-stop (``MMW !MG``) on connect, sends ``PING`` every ``ping_period`` s, drives
+    with ``MMW !M <l> <r>`` (right inverted), and integrates odometry from the ``MM0 C=l:r``
+    encoder lines (32-bit counts; the right count runs backwards when driving forward).
+    ``link_timeout`` s without a valid feedback line is a lost link: close, reconnect with
+    exponential back-off. Malformed lines are counted (``lines_dropped``) and ignored.
+    """
+
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        params: JaguarParams | None = None,
+        link_timeout: float = 2.0,
+        backoff_min: float = 0.1,
+        backoff_max: float = 2.0,
+        ping_period: float = 0.2,
+        log=None,
+    ):
+        if not host:
+            raise ValueError("host must be given (no default robot address)")
+        if not isinstance(port, int) or not 0 < port < 65536:
+            raise ValueError(f"port must be 1..65535, got {port!r}")
+        self.addr = (host, port)
+        self.params = params or JaguarParams()
+        self.link_timeout, self.ping_period = link_timeout, ping_period
+        self.backoff_min, self.backoff_max = backoff_min, backoff_max
+        self.log = log or (lambda level, msg: None)
+        self.odom = TrackOdometry(self.params, bits=32)
+        self.encoders: tuple[int, int] | None = None
+        self.last_rx: float | None = None
+        self.connected = False
+        self.reconnects = 0
+        self.lines_ok = 0
+        self.lines_dropped = 0
+        self.on_odometry = None
+        self._sock: socket.socket | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="mmw-rx", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread:
+            self._thread.join(timeout=3.0)
+
+    def _send(self, data: bytes) -> None:
+        sock = self._sock
+        if sock is None:
+            return
+        try:
+            with self._lock:
+                sock.sendall(data)
+        except OSError as e:
+            self.log("warn", f"mmw send failed: {e}")
+
+    def drive(self, v: float, w: float):
+        self._send(mmw_twist_command(v, w, self.params))
+        return mmw_twist_powers(v, w, self.params)
+
+    def stop(self) -> None:
+        self._send(MMW_STOP)
+
+    def _line(self, raw: bytes, now: float) -> None:
+        try:
+            fb = parse_mmw_line(raw)
+        except FrameError:
+            self.lines_dropped += 1
+            return
+        self.lines_ok += 1
+        self.last_rx = now
+        if fb.key == "C" and len(fb.values) == 2:
+            left, right = fb.values[0], -fb.values[1]
+            self.encoders = (left, right)
+            x, y, th = self.odom.update(left & 0xFFFFFFFF, right & 0xFFFFFFFF, now)
+            if self.on_odometry:
+                self.on_odometry(x, y, th, self.odom.v, self.odom.w, now)
+
+    def _session(self) -> None:
+        sock = socket.create_connection(self.addr, timeout=1.0)
+        sock.settimeout(0.05)
+        self._sock = sock
+        buf = bytearray()
+        try:
+            self._send(MMW_RELEASE)
+            start = time.monotonic()
+            next_ping = start
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if now >= next_ping:
+                    self._send(MMW_PING)
+                    next_ping = now + self.ping_period
+                try:
+                    data = sock.recv(4096)
+                    if not data:
+                        raise ConnectionError("board closed the connection")
+                    buf += data
+                except socket.timeout:
+                    pass
+                while b"\n" in buf:
+                    i = buf.index(b"\n")
+                    line = bytes(buf[:i])
+                    del buf[: i + 1]
+                    if line.strip():
+                        self._line(line, time.monotonic())
+                if len(buf) > 4096:
+                    buf.clear()
+                    self.lines_dropped += 1
+                now = time.monotonic()
+                if self.last_rx is not None and self.last_rx > start:
+                    if not self.connected:
+                        self.connected = True
+                        self.log("info", f"mmw link up ({self.addr[0]}:{self.addr[1]})")
+                    if now - self.last_rx > self.link_timeout:
+                        raise TimeoutError(f"{self.link_timeout} s without feedback")
+                elif now - start > self.link_timeout:
+                    raise TimeoutError("no feedback from the board")
+        finally:
+            if self.connected:
+                self.reconnects += 1
+            self.connected = False
+            try:
+                sock.sendall(MMW_STOP)
+            except OSError:
+                pass
+            sock.close()
+            self._sock = None
+
+    def _run(self) -> None:
+        backoff = self.backoff_min
+        while not self._stop.is_set():
+            try:
+                self._session()
+            except (OSError, ConnectionError, TimeoutError) as e:
+                if self._stop.is_set():
+                    break
+                self.log("warn", f"mmw link lost: {e}; stop, retry in {backoff:.1f} s")
+            self._stop.wait(backoff)
+            backoff = min(self.backoff_max, backoff * 2.0)
