@@ -64,65 +64,87 @@ Eigen::MatrixXd from_coefficients(const FourierCoefficients& z) {
 
 }  // namespace
 
+namespace {
+
+// Orthonormal basis of a factor's column space from its SVD, F = U S V^T restricted to the
+// singular values above a relative tolerance (the rest span directions the grid cannot see).
+struct FactorBasis {
+    Eigen::MatrixXd u;       // (rows x rank), orthonormal columns
+    Eigen::MatrixXd v_sinv;  // (cols x rank) = V S^-1: coefficients of the basis columns
+};
+
+FactorBasis factor_basis(const Eigen::MatrixXd& f) {
+    const Eigen::BDCSVD<Eigen::MatrixXd> svd(f, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const Eigen::VectorXd& sv = svd.singularValues();
+    const double tol = sv.size() ? sv[0] * 1e-13 * std::max(f.rows(), f.cols()) : 0.0;
+    Eigen::Index rank = 0;
+    while (rank < sv.size() && sv[rank] > tol) ++rank;
+    FactorBasis out;
+    out.u = svd.matrixU().leftCols(rank);
+    out.v_sinv = svd.matrixV().leftCols(rank) * sv.head(rank).cwiseInverse().asDiagonal();
+    return out;
+}
+
+}  // namespace
+
 FourierCoefficients Bubble::fourier(int h1, int h2) const {
     if (h1 < 0) throw std::invalid_argument("h1 must be >= 0");
     if (h2 < 0) throw std::invalid_argument("h2 must be >= 0");
-    const Eigen::MatrixXd p = trig_factor(grid_.pans(), h1);
-    const Eigen::MatrixXd t = trig_factor(grid_.tilts(), h2);
     const auto finite = ranges_.array().isFinite();
     const Eigen::Index n_finite = finite.count();
     if (n_finite == 0) throw std::invalid_argument("bubble has no finite cells to fit");
+    // rho ~= T C P^T. With T = Ut St Vt^T and P = Up Sp Vp^T (thin SVDs, numerically null
+    // directions dropped), fit rho ~= Ut D Up^T in the orthonormal bases, which keeps the least
+    // squares well conditioned however narrow the tilt band, then
+    // C = Vt St^-1 D Sp^-1 Vp^T (the minimum-norm coefficients).
+    const FactorBasis pb = factor_basis(trig_factor(grid_.pans(), h1));
+    const FactorBasis tb = factor_basis(trig_factor(grid_.tilts(), h2));
+    const Eigen::MatrixXd& up = pb.u;
+    const Eigen::MatrixXd& ut = tb.u;
+    const Eigen::Index np = up.cols(), nt = ut.cols(), nu = np * nt;
 
+    Eigen::MatrixXd d;  // (nt x np)
     if (n_finite == ranges_.size()) {
-        // Full grid: the least-squares solution of a Kronecker system factorises,
-        // C = pinv(T) R pinv(P)^T (minimum norm when a factor is rank deficient).
-        const Eigen::MatrixXd x =
-            t.completeOrthogonalDecomposition().solve(Eigen::MatrixXd(ranges_));
-        const Eigen::MatrixXd ct = p.completeOrthogonalDecomposition().solve(x.transpose());
-        return to_coefficients(ct.transpose(), h1, h2);
-    }
-
-    // Partial grid: least squares over the finite cells only (NaN = unknown and +inf = open are
-    // left out). Unknowns are vec(C) with index a * (2 h1 + 1) + b.
-    const Eigen::Index np = p.cols(), nt = t.cols(), nu = np * nt;
-    Eigen::VectorXd sol;
-    if (static_cast<double>(n_finite) * nu * nu < 4e8) {
-        Eigen::MatrixXd a(n_finite, nu);
-        Eigen::VectorXd r(n_finite);
-        Eigen::Index row = 0;
-        for (int j = 0; j < grid_.n_tilt(); ++j) {
-            for (int k = 0; k < grid_.n_pan(); ++k) {
-                if (!finite(j, k)) continue;
-                for (Eigen::Index ia = 0; ia < nt; ++ia)
-                    a.row(row).segment(ia * np, np) = t(j, ia) * p.row(k);
-                r[row++] = ranges_(j, k);
-            }
-        }
-        sol = a.completeOrthogonalDecomposition().solve(r);
+        d = ut.transpose() * Eigen::MatrixXd(ranges_) * up;  // orthonormal: projection is exact
     } else {
-        // Large fits: normal equations assembled per tilt row, sum_j (t_j t_j^T) (x) (P_Sj^T P_Sj).
-        Eigen::MatrixXd ata = Eigen::MatrixXd::Zero(nu, nu);
-        Eigen::VectorXd atr = Eigen::VectorXd::Zero(nu);
-        for (int j = 0; j < grid_.n_tilt(); ++j) {
-            Eigen::MatrixXd pg = Eigen::MatrixXd::Zero(np, np);
-            Eigen::VectorXd pr = Eigen::VectorXd::Zero(np);
-            for (int k = 0; k < grid_.n_pan(); ++k) {
-                if (!finite(j, k)) continue;
-                pg.noalias() += p.row(k).transpose() * p.row(k);
-                pr.noalias() += p.row(k).transpose() * ranges_(j, k);
-            }
-            for (Eigen::Index ia = 0; ia < nt; ++ia) {
-                atr.segment(ia * np, np) += t(j, ia) * pr;
-                for (Eigen::Index ib = 0; ib < nt; ++ib)
-                    ata.block(ia * np, ib * np, np, np) += (t(j, ia) * t(j, ib)) * pg;
+        // Finite cells only (NaN = unknown and +inf = open are left out). Normal equations in
+        // the orthonormal bases, assembled per tilt row,
+        //   A^T A = sum_j (u_j u_j^T) (x) (Up_Sj^T Up_Sj),   A^T r = vec(Ut^T R0 Up),
+        // with S_j the finite cells of row j and R0 the ranges with zeros elsewhere; a few steps
+        // of iterative refinement on the true residual.
+        Eigen::MatrixXd r0 = Eigen::MatrixXd(ranges_);
+        Eigen::MatrixXd mask = Eigen::MatrixXd::Zero(r0.rows(), r0.cols());
+        for (Eigen::Index i = 0; i < r0.rows(); ++i) {
+            for (Eigen::Index k = 0; k < r0.cols(); ++k) {
+                if (finite(i, k))
+                    mask(i, k) = 1.0;
+                else
+                    r0(i, k) = 0.0;
             }
         }
-        sol = ata.completeOrthogonalDecomposition().solve(atr);
+        Eigen::MatrixXd ata = Eigen::MatrixXd::Zero(nu, nu);
+        for (int j = 0; j < grid_.n_tilt(); ++j) {
+            const Eigen::MatrixXd pm = mask.row(j).transpose().asDiagonal() * up;
+            const Eigen::MatrixXd pg = pm.transpose() * pm;
+            for (Eigen::Index ia = 0; ia < nt; ++ia)
+                for (Eigen::Index ib = 0; ib < nt; ++ib)
+                    ata.block(ia * np, ib * np, np, np) += (ut(j, ia) * ut(j, ib)) * pg;
+        }
+        const auto normal = ata.completeOrthogonalDecomposition();
+        using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+        auto at_times = [&](const Eigen::MatrixXd& res) {
+            const RowMat v = ut.transpose() * res * up;  // row-major: index a * np + b
+            return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(v.data(), nu));
+        };
+        Eigen::VectorXd sol = normal.solve(at_times(r0));
+        for (int iter = 0; iter < 2; ++iter) {
+            const RowMat dm = Eigen::Map<const RowMat>(sol.data(), nt, np);
+            const Eigen::MatrixXd res = (r0 - ut * dm * up.transpose()).cwiseProduct(mask);
+            sol += normal.solve(at_times(res));
+        }
+        d = Eigen::Map<const RowMat>(sol.data(), nt, np);
     }
-    const Eigen::MatrixXd c =
-        Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-            sol.data(), nt, np);
-    return to_coefficients(c, h1, h2);
+    return to_coefficients(tb.v_sinv * d * pb.v_sinv.transpose(), h1, h2);
 }
 
 Bubble Bubble::from_fourier(const FourierCoefficients& coeffs, const BubbleGrid& grid) {

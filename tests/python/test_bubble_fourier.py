@@ -51,6 +51,21 @@ def test_fit_is_exact_on_band_limited_surfaces_even_with_holes():
     np.testing.assert_allclose(Bubble.from_ranges(r, g).fourier(6, 3), z, atol=1e-8)
 
 
+def test_fit_is_exact_on_the_narrow_cpet3dm_band_with_holes():
+    # Tilts span only 27.5 deg, so the tilt harmonics are nearly collinear there: the fit works in
+    # orthonormal bases and still reproduces a band-limited surface on every cell.
+    g = BubbleGrid(1000, math.radians(-30), math.radians(-2.5), 56)
+    rng = np.random.default_rng(5)
+    z = 0.1 * random_coeffs(20, 3, 4)
+    z[0, 0, 0] += 100.0
+    r = Bubble.from_fourier(z, g).ranges.copy()
+    holes = r.copy()
+    holes[rng.uniform(size=r.shape) < 0.1] = np.nan
+    holes[:5, 100:300] = np.inf
+    back = Bubble.from_fourier(Bubble.from_ranges(holes, g).fourier(20, 3), g).ranges
+    np.testing.assert_allclose(back, r, atol=1e-8)
+
+
 def test_reconstruction_error_falls_as_harmonics_rise():
     # A room with a ramp (analytic ranges): corners make it not band-limited.
     g = BubbleGrid(240, math.radians(-40), math.radians(-5), 36)
