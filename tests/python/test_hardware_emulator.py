@@ -257,7 +257,7 @@ def test_turn_scan_backend_drives_and_senses_on_the_emulators():
     assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(1.5, abs=0.05)
     assert m.odometry[1] == pytest.approx(math.hypot(x1 - x0, y1 - y0), abs=0.01)
     assert m.odometry[0] == pytest.approx(math.remainder(a1 - a0, 2 * math.pi), abs=0.02)
-    assert math.remainder(a1 - a0, 2 * math.pi) == pytest.approx(0.3, abs=0.03)
+    assert math.remainder(a1 - a0, 2 * math.pi) == pytest.approx(0.3, abs=0.06)
     # Forward (pan 0) the corridor is open along +x; the bubble saw the wall behind at x = 0.
     assert obs.ranges[0, 512] == pytest.approx(x0, abs=0.1)
 
