@@ -42,6 +42,9 @@ def team_cmd(
     delay: float = typer.Option(0.0, help="mean extra message delay, s"),
     die: list[str] = typer.Option(None, help="ROBOT@SECONDS or ROBOT@30%"),  # noqa: B008
     out: Path = typer.Option(Path("team_out"), help="folder for metrics.json and figures"),  # noqa: B008
+    engine: str = typer.Option(
+        "standin", help="standin: the planar stand-in robots; sim: Explorer on the simulator"
+    ),
 ):
     """Run a multi-robot exploration and write metrics.json, paths.png and coverage.png."""
     from bubble_explore.team import Faults, coverage_over_time, explore_team
@@ -55,9 +58,16 @@ def team_cmd(
         if robots < 1:
             raise typer.BadParameter("--robots must be >= 1")
         starts = pool[:robots] if robots <= len(pool) else spread_starts(world, robots)
+    if engine not in ("standin", "sim"):
+        raise typer.BadParameter("--engine must be standin or sim")
     try:
         faults = Faults(loss=loss, delay=delay, deaths=_parse_deaths(die))
-        res = explore_team(world, starts, strategy, seed=seed, faults=faults)
+        if engine == "sim":
+            from bubble_explore.team import explore as explore_sim
+
+            res = explore_sim(world, starts, seed=seed, strategy=strategy, faults=faults)
+        else:
+            res = explore_team(world, starts, strategy, seed=seed, faults=faults)
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
@@ -113,9 +123,15 @@ def table_4_1_cmd(
 ):
     """Table 4.1: 2-4 robots on the p2at_met-like field from near and far starts."""
     from bubble_explore.team.experiments import table_4_1
+    from bubble_explore.team.plots import save_figure_4_4
 
-    rows = table_4_1(strategies=strategies.split(","), seeds=tuple(range(seeds)))
+    examples = {}
+    strats = strategies.split(",")
+    rows = table_4_1(strategies=strats, seeds=tuple(range(seeds)), examples=examples)
     out.mkdir(parents=True, exist_ok=True)
+    for strat in strats:
+        for kind in ("near", "far"):
+            save_figure_4_4(examples, strat, out / f"figure_4_4_{strat}_{kind}.png", kind)
     (out / "table_4_1.json").write_text(json.dumps(rows, indent=2))
     md = "# Table 4.1 (stand-in planetary field)\n\n" + _table_md(rows) + "\n\n" + UNITS_NOTE + "\n"
     (out / "table_4_1.md").write_text(md)
@@ -153,12 +169,15 @@ def figure_4_2_cmd(
     out: Path = typer.Option(Path("reproduce_out/figure-4.2")),  # noqa: B008
     strategy: str = typer.Option("coverage"),
     seed: int = typer.Option(0),
+    engine: str = typer.Option("sim", help="sim: Explorer on the simulator; standin: planar"),
 ):
     """Figure 4.2: the webots_outdoor three-robot run, each robot alone and all together."""
     from bubble_explore.team.experiments import webots_outdoor
     from bubble_explore.team.plots import save_figure_4_2, save_run_figures
 
-    alone, team = webots_outdoor(strategy, seed)
+    if engine not in ("standin", "sim"):
+        raise typer.BadParameter("--engine must be standin or sim")
+    alone, team = webots_outdoor(strategy, seed, engine=engine)
     out.mkdir(parents=True, exist_ok=True)
     save_figure_4_2(alone, team, out / "figure_4_2.png")
     save_run_figures(team, out)

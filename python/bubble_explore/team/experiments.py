@@ -93,18 +93,26 @@ def single_reference(world, starts, seed=0, params=None):
     }
 
 
-def table_4_1(strategies=("thesis", "coverage"), seeds=(0, 1), world="planetary", params=None):
-    """Rows per (strategy, team size): distance/area per robot (mean, std), total area, time."""
+def table_4_1(
+    strategies=("thesis", "coverage"), seeds=(0, 1), world="planetary", params=None, examples=None
+):
+    """Rows per (strategy, team size): distance/area per robot (mean, std), total area, time.
+
+    ``examples``: a dict that receives {(strategy, robots, kind, set index): TeamResult} of the
+    first seed, for Figures 4.3-4.4.
+    """
     w = resolve_world(world)
     rows = []
     for strat in strategies:
         for n in (2, 3, 4):
             moves, dist, area, total, time, cov, ratio_t, ratio_c, overlap = ([] for _ in range(9))
-            for sets in start_sets(n).values():
-                for st in sets:
+            for kind, sets in start_sets(n).items():
+                for si, st in enumerate(sets):
                     for seed in seeds:
                         ref = single_reference(w, st, seed=seed, params=params)
                         res = explore_team(w, st, strat, seed=seed, params=params)
+                        if examples is not None and seed == seeds[0]:
+                            examples[(str(strat), n, kind, si)] = res
                         m = res.metrics
                         moves += [r["moves"] for r in m["per_robot"]]
                         dist += [r["distance_m"] for r in m["per_robot"]]
@@ -170,10 +178,21 @@ def figure_4_5(strategies=("independent", "thesis", "coverage"), seeds=(0, 1), w
 WEBOTS_STARTS = [(-18.0, -18.0, 0.0), (18.0, -15.0, math.pi / 2), (0.0, 18.0, -math.pi / 2)]
 
 
-def webots_outdoor(strategy="coverage", seed=0):
-    """The thesis' Figure 4.2: each robot alone, then the three together."""
-    alone = [explore_team("webots_outdoor", [s], "independent", seed=seed) for s in WEBOTS_STARTS]
-    team = explore_team("webots_outdoor", WEBOTS_STARTS, strategy, seed=seed)
+def webots_outdoor(strategy="coverage", seed=0, engine="sim"):
+    """The thesis' Figure 4.2: each robot alone, then the three together.
+
+    ``engine``: ``sim`` runs the Explorer on the simulator's ``webots_outdoor`` world; ``standin``
+    the planar stand-in field of the same name.
+    """
+    if engine == "sim":
+        from bubble_explore.team.real import explore as run
+    else:
+
+        def run(world, starts, seed, strategy):
+            return explore_team(world, starts, strategy, seed=seed)
+
+    alone = [run("webots_outdoor", [s], seed=seed, strategy="independent") for s in WEBOTS_STARTS]
+    team = run("webots_outdoor", WEBOTS_STARTS, seed=seed, strategy=strategy)
     return alone, team
 
 

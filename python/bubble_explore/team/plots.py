@@ -18,13 +18,23 @@ def _plt():
 
 
 def draw_world(ax, world):
+    """The stand-in field (circles, walls) or a simulator world (obstacle footprints)."""
     plt = _plt()
-    xmin, ymin, xmax, ymax = world.bounds
+    if hasattr(world, "circles"):
+        xmin, ymin, xmax, ymax = world.bounds
+        for x, y, r in world.circles:
+            ax.add_patch(plt.Circle((x, y), r, color="0.55"))
+        for x0, y0, x1, y1 in world.segments:
+            ax.plot([x0, x1], [y0, y1], color="0.3", lw=2)
+    else:  # bubble_explore.sim.World: bounds are (xmin, xmax, ymin, ymax)
+        xmin, xmax, ymin, ymax = world.bounds
+        for o in getattr(world, "obstacles", []):
+            fp = getattr(o, "footprint", None)
+            if fp is not None and not fp.is_empty:
+                for g in getattr(fp, "geoms", [fp]):
+                    x, y = g.exterior.xy
+                    ax.fill(x, y, color="0.55")
     ax.add_patch(plt.Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, color="k"))
-    for x, y, r in world.circles:
-        ax.add_patch(plt.Circle((x, y), r, color="0.55"))
-    for x0, y0, x1, y1 in world.segments:
-        ax.plot([x0, x1], [y0, y1], color="0.3", lw=2)
     ax.set_aspect("equal")
     ax.set_xlim(xmin - 2, xmax + 2)
     ax.set_ylim(ymin - 2, ymax + 2)
@@ -103,4 +113,26 @@ def save_figure_4_5(curves, path):
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def save_figure_4_4(examples, strategy, path, kind="far"):
+    """Paths (top of each pair) for 2, 3 and 4 robots from the start sets, like Figures 4.3-4.4."""
+    plt = _plt()
+    keys = sorted(k for k in examples if k[0] == strategy and k[2] == kind)
+    sizes = sorted({k[1] for k in keys})
+    cols = max((sum(1 for k in keys if k[1] == n) for n in sizes), default=1)
+    fig, axs = plt.subplots(len(sizes), cols, figsize=(3.2 * cols, 5.5 * len(sizes)), squeeze=False)
+    for r, n in enumerate(sizes):
+        ks = [k for k in keys if k[1] == n]
+        for c in range(cols):
+            ax = axs[r][c]
+            if c < len(ks):
+                res = examples[ks[c]]
+                m = res.metrics
+                draw_paths(ax, res, f"{n} robots ({kind} {c + 1}): {m['mission_time_s']:.0f} s")
+            else:
+                ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -260,7 +260,7 @@ def explore(
         paths_est=[np.array(b.path_est) for b in bots],
         graph=merge_maps(
             bots,
-            tau_p=config.map.tau_p_m,
+            tau_p=config.tau_p(),
             descriptor_tol=config.map.descriptor_threshold,
             distance=descriptor_distance,
         ),
