@@ -31,7 +31,8 @@ def _worlds():
     from bubble_explore import sim
 
     return [
-        ("office", sim.office(), {"step_m": 4.0}),
+        # doors 1.5 m (the default 1 m leaves the 0.52 m Jaguar 24 cm a side with 10 % slip)
+        ("office", sim.office(door_width=1.5), {"step_m": 4.0}),
         ("webots_outdoor", sim.webots_outdoor(), {"step_m": 10.0}),
         ("planetary", sim.planetary(), {"step_m": 10.0, "max_moves": 250}),
     ]
@@ -164,8 +165,11 @@ def _md(res: dict) -> str:
     from bubble_explore.cli.explore import compare_table
 
     lines = ["# Single-robot exploration: bubble explorer vs nearest frontier", ""]
-    lines.append("Same world, start, robot (10 % slip, 2 % encoder noise), sensor (3D laser, 720 x "
-                 "31, -30..0 deg, 30 m); frontier grid at 0.1 m with true poses.")  # fmt: skip
+    lines.append(
+        "Same world, start, robot (Jaguar 0.52 m wide, 10 % slip, 2 % encoder noise, backs off "
+        "0.3 m after a bump), sensor (3D laser, 720 x 31, -30..0 deg, 30 m); frontier grid at "
+        "0.1 m built at the true poses (perfect localization for the baseline)."
+    )
     lines.append("")
     lines.append(
         "| world | variant | step m | places | bubble cover | frontier cover | cover ratio | "

@@ -21,7 +21,9 @@ class _Strict(BaseModel):
 class RobotConfig(_Strict):
     """The base (Dr Robot Jaguar-like tracked robot)."""
 
-    width_m: float = Field(0.7, gt=0, description="body width; passages narrower are refused")
+    width_m: float = Field(
+        0.52, gt=0, description="body width (Jaguar: 0.52 m); passages narrower are refused"
+    )
     sensor_height_m: float = Field(0.6, gt=0, description="laser centre above the ground")
     max_step_height_m: float = Field(0.25, gt=0, description="highest step the tracks cross")
     max_slope_deg: float = Field(25.0, gt=0, lt=90, description="steepest climbable slope")
@@ -95,7 +97,7 @@ class FrontierConfig(_Strict):
 
     resolution_m: float = Field(0.1, gt=0)
     inflation_m: float = Field(
-        0.4, ge=0, description="obstacle inflation: half the robot width plus a safety margin"
+        0.35, ge=0, description="obstacle inflation: half the robot width plus a safety margin"
     )
     min_frontier_cells: int = Field(8, ge=1)
     max_goals: int = Field(400, ge=1)

@@ -1041,11 +1041,15 @@ class SimBackend:
         m1 = self.robot.rotate(dalpha)
         o1 = self.robot.odometry
         m2 = self.robot.translate(distance)
-        o2 = self.robot.odometry
         t = m1.time + m2.time
+        if not m2.completed and m2.reason == "collision":
+            # bumped: back off a little, as a real base would, so the next move can start
+            t += self.robot.translate(-min(0.3, max(m2.executed, 0.0) + 0.1)).time
+        o2 = self.robot.odometry
         if self.hokuyo:  # the 180 degree turn that makes the 240 degree laser see all round
             t += math.pi / self.robot.turn_rate
-        odo = (wrap_angle(o1[2] - o0[2]), float(np.hypot(*(o2[:2] - o1[:2]))))
+        u = np.array([math.cos(o1[2]), math.sin(o1[2])])
+        odo = (wrap_angle(o1[2] - o0[2]), float(np.dot(o2[:2] - o1[:2], u)))
         return Motion(bool(m2.completed), odo, m2.reason or "", self.robot.true_pose, float(t))
 
 

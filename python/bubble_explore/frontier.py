@@ -258,10 +258,12 @@ class FrontierExplorer:
         start = sr * w + sc
         passable = passable.copy()
         # a robot that stands inside the inflated band may drive out of it over free cells
-        rad = int(math.ceil(self.config.frontier.inflation_m / g.res)) + 1
-        win = (slice(max(sr - rad, 0), sr + rad + 1), slice(max(sc - rad, 0), sc + rad + 1))
-        passable[win] |= cells[win] == FREE
-        passable[sr, sc] = True
+        if not passable[sr, sc]:
+            rad = int(math.ceil(self.config.frontier.inflation_m / g.res)) + 1
+            win = (slice(max(sr - rad, 0), sr + rad + 1), slice(max(sc - rad, 0), sc + rad + 1))
+            passable = passable.copy()
+            passable[win] |= cells[win] == FREE
+            passable[sr, sc] = True
         graph = _grid_graph(passable)
         dist, pred = dijkstra(graph, indices=start, return_predecessors=True)
         cand = np.flatnonzero(big.ravel() & np.isfinite(dist))
