@@ -6,7 +6,8 @@ takes the unexplored candidate with the highest finite score, and a score of -in
 candidate for now (the robot may come back to it later, when the knowledge has changed).
 
 - ``independent``: every robot explores as if alone (phi = nu * rho, eq. 3.3).
-- ``thesis``: eq. 4.1 in the log domain (``utility.thesis_log_utility``).
+- ``thesis``: eq. 4.1 in the log domain (``utility.thesis_log_utility``), the potential new place
+  read as the planned arrival point; ``thesis-literal`` reads c_i + u/|u| as 1 m along u.
 - ``coverage`` (ours): penalize the places the others have covered rather than their positions.
   A candidate whose potential place is already covered by the team's places (disks of the coverage
   radius around every position heard of) is pruned; a candidate heading where another robot has
@@ -121,6 +122,8 @@ class ThesisStrategy(Strategy):
     def __init__(self, lookahead: float | None = None, exact: bool = False):
         self.lookahead = lookahead
         self.exact = exact
+        if lookahead is not None:
+            self.name = "thesis-literal" if lookahead == 1.0 else f"thesis-lookahead-{lookahead:g}"
 
     def scores(self, origin, targets, base, knowledge):
         targets = np.asarray(targets, dtype=float)
@@ -221,6 +224,8 @@ class CoverageStrategy(Strategy):
 STRATEGIES = {
     "independent": IndependentStrategy,
     "thesis": ThesisStrategy,
+    # c_i + u / |u| read literally: the potential place 1 m along the direction.
+    "thesis-literal": lambda: ThesisStrategy(lookahead=1.0),
     "coverage": CoverageStrategy,
 }
 
