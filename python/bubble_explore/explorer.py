@@ -886,12 +886,12 @@ def explore(
     if not isinstance(robots, int) or robots < 1:
         raise ValueError(f"robots: expected an int >= 1, got {robots!r}")
     if robots > 1:  # the team simulation (thesis chapter 4) owns multi-robot runs
-        from bubble_explore.team import explore_team
+        from bubble_explore import team
 
-        starts = [tuple(s) for s in starts]
-        if len(starts) != robots:
-            raise ValueError(f"starts: need one start per robot ({robots}), got {len(starts)}")
-        return explore_team(world, starts, seed=seed)
+        return team.explore(
+            world, starts=starts, robots=robots, seed=seed, config=config, out=out,
+            progress=progress,
+        )  # fmt: skip
     if isinstance(starts, np.ndarray):
         starts = starts.tolist()
     starts = list(starts)
