@@ -10,27 +10,16 @@ namespace bubble::py {
 
 namespace {
 
-pybind11::dict ToDict(const Direction& d) {
-    pybind11::dict out;
-    out["pan"] = d.pan;
-    out["tilt"] = d.tilt;
-    out["pan_index"] = d.pan_index;
-    out["tilt_index"] = d.tilt_index;
-    out["extension_cells"] = d.extension_cells;
-    out["extension"] = d.extension;
-    out["range"] = d.range;
-    out["utility"] = d.utility;
-    out["width"] = d.width;
-    out["component"] = d.component;
-    out["piece"] = d.piece;
-    out["pieces"] = d.pieces;
-    out["status"] = static_cast<int>(d.status);
-    return out;
-}
-
-pybind11::list ToList(const std::vector<Direction>& v) {
-    pybind11::list out;
-    for (const auto& d : v) out.append(ToDict(d));
+// One row per direction, columns in the order of bubble_explore.directions.Direction (status
+// as 0 accepted, 1 narrow, 2 inaccessible): a matrix crosses the boundary far faster than dicts.
+Eigen::MatrixXd ToMatrix(const std::vector<Direction>& v) {
+    Eigen::MatrixXd out(static_cast<Eigen::Index>(v.size()), 13);
+    for (size_t i = 0; i < v.size(); ++i) {
+        const Direction& d = v[i];
+        out.row(static_cast<Eigen::Index>(i)) << d.pan, d.tilt, d.pan_index, d.tilt_index,
+            d.extension_cells, d.extension, d.range, d.utility, d.width, d.component, d.piece,
+            d.pieces, static_cast<int>(d.status);
+    }
     return out;
 }
 
@@ -67,24 +56,32 @@ void bind_directions(pybind11::module_& m) {
                     throw std::invalid_argument("traversable must be a 1-D array of flags");
                 trav.assign(traversable->data(), traversable->data() + traversable->size());
             }
-            DirectionsResult res;
+            auto* res = new DirectionsResult();
+            py::capsule owner(res, [](void* p) { delete static_cast<DirectionsResult*>(p); });
             {
                 py::gil_scoped_release release;
-                res = FindDirections(grid, Surface(ranges), params, traversable ? &trav : nullptr);
+                *res = FindDirections(grid, ranges, params, traversable ? &trav : nullptr);
             }
+            // The arrays view the result's buffers (no copies); the capsule frees it.
+            const py::ssize_t nt = res->binary.rows(), np = res->binary.cols();
+            auto view = [&](auto& m) {
+                using T = std::remove_reference_t<decltype(*m.data())>;
+                return py::array_t<T>({nt, np}, m.data(), owner);
+            };
             py::dict out;
-            out["tau1"] = res.tau1;
-            out["explored"] = res.explored;
-            out["blocked"] = res.blocked;
-            out["binary"] = res.binary;
-            out["labels"] = res.labels;
-            out["num_components"] = res.num_components;
-            out["horizon_row"] = res.horizon_row;
-            out["open_range"] = res.open_range;
-            out["sensor_height"] = res.sensor_height;
-            out["directions"] = ToList(res.directions);
-            out["narrow"] = ToList(res.narrow);
-            out["inaccessible"] = ToList(res.inaccessible);
+            out["tau1"] = py::array_t<double>({static_cast<py::ssize_t>(res->tau1.size())},
+                                              res->tau1.data(), owner);
+            out["explored"] = view(res->explored);
+            out["blocked"] = view(res->blocked);
+            out["binary"] = view(res->binary);
+            out["labels"] = view(res->labels);
+            out["num_components"] = res->num_components;
+            out["horizon_row"] = res->horizon_row;
+            out["open_range"] = res->open_range;
+            out["sensor_height"] = res->sensor_height;
+            out["directions"] = ToMatrix(res->directions);
+            out["narrow"] = ToMatrix(res->narrow);
+            out["inaccessible"] = ToMatrix(res->inaccessible);
             return out;
         },
         py::arg("grid"), py::arg("ranges"), py::arg("params"), py::arg("traversable") = py::none());

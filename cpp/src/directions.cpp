@@ -65,7 +65,7 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
-DirectionsResult FindDirections(const BubbleGrid& grid, const Surface& ranges,
+DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const Surface>& ranges,
                                 const DirectionParams& params,
                                 const std::vector<std::uint8_t>* traversable) {
     const int nt = grid.n_tilt();
@@ -86,45 +86,60 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Surface& ranges,
     const Eigen::VectorXd tilts = grid.tilts();
 
     DirectionsResult out;
-    // open_range: what +inf stands for in the statistics and the utility.
+    // One pass: per parallel the finite cells' sums relative to the first finite value (so that
+    // a constant parallel gets tau_1 equal to that value exactly), its +inf count, and the
+    // bubble's largest finite range.
+    std::vector<double> ref(nt, kNaN), sum(nt, 0.0), sum2(nt, 0.0);
+    std::vector<int> n_fin(nt, 0), n_inf(nt, 0);
     double max_finite = -kInf;
-    bool any_valid = false;
+    bool negative = false;
     for (int j = 0; j < nt; ++j) {
+        const double* row = ranges.row(j).data();
+        double rf = kNaN, s1 = 0.0, s2 = 0.0;
+        int nf = 0, ni = 0;
         for (int k = 0; k < np; ++k) {
-            const double r = ranges(j, k);
-            if (std::isnan(r)) continue;
-            if (r < 0.0) Fail("ranges must be >= 0 (or NaN / +inf)");
-            any_valid = true;
-            if (std::isfinite(r)) max_finite = std::max(max_finite, r);
+            const double r = row[k];
+            if (std::isfinite(r)) {
+                if (nf == 0) rf = r;
+                const double d = r - rf;
+                s1 += d;
+                s2 += d * d;
+                ++nf;
+                max_finite = std::max(max_finite, r);
+                negative |= r < 0.0;
+            } else if (std::isinf(r)) {
+                ++ni;
+                negative |= r < 0.0;
+            }
         }
+        ref[j] = rf;
+        sum[j] = s1;
+        sum2[j] = s2;
+        n_fin[j] = nf;
+        n_inf[j] = ni;
     }
-    if (!any_valid) Fail("the bubble has no valid cell (all NaN)");
+    if (negative) Fail("ranges must be >= 0 (or NaN / +inf)");
+    if (std::all_of(n_fin.begin(), n_fin.end(), [](int n) { return n == 0; }) &&
+        std::all_of(n_inf.begin(), n_inf.end(), [](int n) { return n == 0; }))
+        Fail("the bubble has no valid cell (all NaN)");
+    // open_range: what +inf stands for in the statistics and the utility.
     out.open_range = !std::isnan(params.open_range) ? params.open_range
                      : std::isfinite(max_finite)    ? max_finite
                                                     : 1.0;
     const double open_range = out.open_range;
     auto value = [&](double r) { return std::isinf(r) ? open_range : r; };
 
-    // tau_1 = mu + sigma along each parallel over its valid cells.
+    // tau_1 = mu + sigma along each parallel over its valid cells (+inf as open_range).
     out.tau1 = Eigen::VectorXd::Constant(nt, kNaN);
-    // Sums are taken relative to the parallel's first valid value, so that a constant parallel
-    // gets tau_1 equal to that value exactly (every cell explored).
     for (int j = 0; j < nt; ++j) {
-        double ref = kNaN, sum = 0.0, sum2 = 0.0;
-        int n = 0;
-        for (int k = 0; k < np; ++k) {
-            const double r = ranges(j, k);
-            if (std::isnan(r)) continue;
-            const double v = value(r);
-            if (n == 0) ref = v;
-            sum += v - ref;
-            sum2 += (v - ref) * (v - ref);
-            ++n;
-        }
+        const int n = n_fin[j] + n_inf[j];
         if (n == 0) continue;
-        const double mean_dev = sum / n;
-        const double var = std::max(0.0, sum2 / n - mean_dev * mean_dev);
-        out.tau1[j] = ref + mean_dev + std::sqrt(var);
+        const double rf = n_fin[j] > 0 ? ref[j] : open_range;
+        const double di = open_range - rf;
+        const double s1 = sum[j] + n_inf[j] * di, s2 = sum2[j] + n_inf[j] * di * di;
+        const double mean_dev = s1 / n;
+        const double var = std::max(0.0, s2 / n - mean_dev * mean_dev);
+        out.tau1[j] = rf + mean_dev + std::sqrt(var);
     }
 
     // Ground model for the blocking rule.
@@ -163,28 +178,30 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Surface& ranges,
     out.binary = Mask::Zero(nt, np);
     // Horizontal distance of the obstacle that blocks the horizon cell, per column (flanks).
     std::vector<double> blocker_dist(np, kNaN);
-    for (int k = 0; k < np; ++k) {
-        double nearest = kInf;       // smallest range of an obstacle cell below the current row
-        double nearest_dist = kNaN;  // its horizontal distance
-        for (int j = 0; j < nt; ++j) {
-            const double r = ranges(j, k);
-            const double t1 = out.tau1[j];
-            const bool accessible = tilts[j] <= params.f_h + tilt_eps && !std::isnan(t1);
+    // Per column: smallest range of an obstacle cell below the current row and its horizontal
+    // distance; rows are walked upwards, row-major, for cache locality.
+    std::vector<double> nearest(np, kInf), nearest_dist(np, kNaN);
+    for (int j = 0; j < nt; ++j) {
+        const double* row = ranges.row(j).data();
+        const double t1 = out.tau1[j];
+        const double sj = std::sin(tilts[j]), cj = std::cos(tilts[j]);
+        const bool accessible = tilts[j] <= params.f_h + tilt_eps && !std::isnan(t1);
+        std::uint8_t* ex = out.explored.row(j).data();
+        std::uint8_t* bl = out.blocked.row(j).data();
+        std::uint8_t* bi = out.binary.row(j).data();
+        for (int k = 0; k < np; ++k) {
+            const double r = row[k];
             if (accessible) {
-                if (std::isfinite(r) && r <= t1) out.explored(j, k) = 1;
-                if (nearest < t1) {
-                    out.blocked(j, k) = 1;
-                    if (j == hr) blocker_dist[k] = nearest_dist;
-                }
-                if (!std::isnan(r) && !out.explored(j, k) && !out.blocked(j, k))
-                    out.binary(j, k) = 1;
+                const bool e = std::isfinite(r) && r <= t1;
+                const bool b = nearest[k] < t1;
+                ex[k] = e;
+                bl[k] = b;
+                if (b && j == hr) blocker_dist[k] = nearest_dist[k];
+                bi[k] = !std::isnan(r) && !e && !b;
             }
-            if (std::isfinite(r) && r < nearest) {
-                const bool obstacle = !ground_model || r * std::sin(tilts[j]) > floor_z;
-                if (obstacle) {
-                    nearest = r;
-                    nearest_dist = r * std::cos(tilts[j]);
-                }
+            if (std::isfinite(r) && r < nearest[k] && (!ground_model || r * sj > floor_z)) {
+                nearest[k] = r;
+                nearest_dist[k] = r * cj;
             }
         }
     }
@@ -239,15 +256,21 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Surface& ranges,
     // Direction u(A), rho(b*) and phi for a set of cells. The circular mean is taken relative to
     // a reference pan column `ref` that rotates with the world, so that rotating the bubble by k
     // pan steps rotates u(A) by exactly k steps (ties at half a step round up).
+    std::vector<double> cos_pan(np), sin_pan(np);
+    for (int k = 0; k < np; ++k) {
+        cos_pan[k] = std::cos(k * pan_step);
+        sin_pan[k] = std::sin(k * pan_step);
+    }
     auto describe = [&](const std::vector<int>& idx, int label, int ref) {
         Direction d;
         double sc = 0.0, ss = 0.0, st = 0.0, sr = 0.0;
         int nr = 0;
         for (int c : idx) {
             const int j = c / np, k = c % np;
-            const double rel = (((k - ref) % np + np) % np) * pan_step;
-            sc += std::cos(rel);
-            ss += std::sin(rel);
+            int rel = k - ref;
+            if (rel < 0) rel += np;
+            sc += cos_pan[rel];
+            ss += sin_pan[rel];
             st += tilts[j];
             if (j == hr) ++d.extension_cells;
             const double r = ranges(j, k);

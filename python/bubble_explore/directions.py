@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -93,23 +94,22 @@ class DirectionParams:
         return p
 
 
-@dataclass(frozen=True)
-class Direction:
+class Direction(NamedTuple):
     """A candidate b* = [x u(A)] of one component (or one piece of a split component)."""
 
-    pan: float
-    tilt: float
-    pan_index: int
+    pan: float  # u(A) pan, circular mean, [0, 2 pi)
+    tilt: float  # u(A) tilt, mean
+    pan_index: int  # nearest grid cell of u(A)
     tilt_index: int
-    extension_cells: int
-    extension: float
-    range: float
-    utility: float
-    width: float
-    component: int
+    extension_cells: int  # nu(A): cells on the horizon parallel
+    extension: float  # nu(A) in rad
+    range: float  # rho(b*) (m), +inf counted as open_range
+    utility: float  # phi = nu rho(b*) (3.3)
+    width: float  # opening width between the flanking obstacles (m)
+    component: int  # label in DirectionsResult.labels
     piece: int
     pieces: int
-    status: str
+    status: str  # "accepted", "narrow" or "inaccessible"
 
 
 @dataclass
@@ -197,10 +197,23 @@ def _traversable(traversable, n_pan: int) -> np.ndarray | None:
     return np.ascontiguousarray(t != 0, dtype=np.uint8)
 
 
+_INT_FIELDS = (2, 3, 4, 9, 10, 11)
+
+
 def _direction(d: dict) -> Direction:
     d = dict(d)
     d["status"] = _STATUS[d["status"]]
     return Direction(**d)
+
+
+def _directions(m: np.ndarray) -> list:
+    out = []
+    for row in m.tolist():
+        for i in _INT_FIELDS:
+            row[i] = int(row[i])
+        row[12] = _STATUS[int(row[12])]
+        out.append(Direction(*row))
+    return out
 
 
 def find(
@@ -234,17 +247,17 @@ def find(
     raw = _core._find_directions(g, ranges, params._to_core(), trav)
     return DirectionsResult(
         tau1=raw["tau1"],
-        explored=raw["explored"].astype(bool),
-        blocked=raw["blocked"].astype(bool),
-        binary=raw["binary"].astype(bool),
+        explored=raw["explored"].view(bool),
+        blocked=raw["blocked"].view(bool),
+        binary=raw["binary"].view(bool),
         labels=raw["labels"],
         num_components=raw["num_components"],
         horizon_row=raw["horizon_row"],
         open_range=raw["open_range"],
         sensor_height=raw["sensor_height"],
-        directions=[_direction(d) for d in raw["directions"]],
-        narrow=[_direction(d) for d in raw["narrow"]],
-        inaccessible=[_direction(d) for d in raw["inaccessible"]],
+        directions=_directions(raw["directions"]),
+        narrow=_directions(raw["narrow"]),
+        inaccessible=_directions(raw["inaccessible"]),
     )
 
 
@@ -274,9 +287,11 @@ def find_numpy(
         open_range = float(r[finite].max()) if finite.any() else 1.0
     v = np.where(np.isinf(r), open_range, r)
     with np.errstate(invalid="ignore"):
+        # Sums relative to each parallel's first finite value (open_range if it has none).
         cnt = valid.sum(axis=1)
         vm = np.where(valid, v, np.nan)
-        ref = np.array([row[~np.isnan(row)][0] if c else np.nan for row, c in zip(vm, cnt)])
+        ref = np.array([row[np.isfinite(row)][0] if np.isfinite(row).any() else open_range
+                        for row in r])  # fmt: skip
         dev = vm - ref[:, None]
         mean_dev = np.nansum(dev, axis=1) / np.maximum(cnt, 1)
         var = np.maximum(0.0, np.nansum(dev * dev, axis=1) / np.maximum(cnt, 1) - mean_dev**2)
