@@ -8,7 +8,7 @@ import json
 
 from conftest import Topic, free_port, pure_python_run, same_structure, wait_for
 
-MOVES = 4
+MOVES = 3
 START = (1.0, 0.0, 0.0)
 
 

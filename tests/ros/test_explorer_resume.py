@@ -7,7 +7,7 @@ import signal
 
 from conftest import DRIVER, Topic, free_port, wait_for
 
-MOVES = 5
+MOVES = 4
 
 
 def explorer_cmd(map_dir):

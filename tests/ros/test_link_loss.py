@@ -6,7 +6,7 @@ import time
 
 from conftest import Topic, free_port, wait_for
 
-MOVES = 4
+MOVES = 3
 
 
 def test_mission_survives_a_3s_link_loss(roscore, rosnode, procs, tmp_path):

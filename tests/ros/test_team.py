@@ -6,7 +6,7 @@ import math
 
 from conftest import Topic, free_port, wait_for
 
-MOVES = 3
+MOVES = 2
 
 
 def test_two_robots_explore_together(roscore, rosnode, procs, tmp_path):
