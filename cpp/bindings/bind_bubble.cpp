@@ -81,6 +81,7 @@ void bind_bubble(pybind11::module_& m) {
                  return pyb::make_tuple(p, cells);
              })
         .def("rotated", &Bubble::rotated, pyb::arg("dalpha"))
+        .def("resampled", &Bubble::resampled, pyb::arg("grid"))
         .def(
             "fourier",
             [](const Bubble& b, int h1, int h2) {

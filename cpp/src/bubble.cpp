@@ -453,6 +453,99 @@ Bubble Bubble::rotated(double dalpha) const {
     return out;
 }
 
+namespace {
+
+// Source cell pairs and weights for linear interpolation onto target angles.
+struct Taps {
+    std::vector<int> i0, i1;
+    std::vector<double> w;  // weight of i1; NaN marks "outside" (tilt only)
+};
+
+Taps pan_taps(const BubbleGrid& from, const BubbleGrid& to) {
+    Taps t;
+    const int n = from.n_pan();
+    for (int k = 0; k < to.n_pan(); ++k) {
+        const double u = to.pan(k) / from.pan_step();
+        double base = std::floor(u);
+        double w = u - base;
+        if (w < 1e-9) w = 0.0;
+        if (w > 1.0 - 1e-9) {
+            w = 0.0;
+            base += 1.0;
+        }
+        const int b = static_cast<int>(base) % n;
+        t.i0.push_back(b);
+        t.i1.push_back((b + 1) % n);
+        t.w.push_back(w);
+    }
+    return t;
+}
+
+Taps tilt_taps(const BubbleGrid& from, const BubbleGrid& to) {
+    Taps t;
+    for (int j = 0; j < to.n_tilt(); ++j) {
+        const double f2 = to.tilt(j);
+        if (from.n_tilt() == 1) {
+            const bool same = std::abs(f2 - from.tilt_min()) < 1e-12;
+            t.i0.push_back(0);
+            t.i1.push_back(0);
+            t.w.push_back(same ? 0.0 : kNaN);
+            continue;
+        }
+        const double u = (f2 - from.tilt_min()) / from.tilt_step();
+        if (u < -1e-9 || u > from.n_tilt() - 1 + 1e-9) {
+            t.i0.push_back(0);
+            t.i1.push_back(0);
+            t.w.push_back(kNaN);
+            continue;
+        }
+        int b = static_cast<int>(std::floor(u));
+        double w = u - b;
+        if (w < 1e-9) w = 0.0;
+        if (w > 1.0 - 1e-9) {
+            w = 0.0;
+            ++b;
+        }
+        b = std::clamp(b, 0, from.n_tilt() - 1);
+        t.i0.push_back(b);
+        t.i1.push_back(std::min(b + 1, from.n_tilt() - 1));
+        t.w.push_back(w);
+    }
+    return t;
+}
+
+double lerp(double a, double b, double w) { return w == 0.0 ? a : (1.0 - w) * a + w * b; }
+
+Surface resample_surface(const Surface& s, const Taps& tilt, const Taps& pan) {
+    Surface out(tilt.w.size(), pan.w.size());
+    for (size_t j = 0; j < tilt.w.size(); ++j) {
+        for (size_t k = 0; k < pan.w.size(); ++k) {
+            if (std::isnan(tilt.w[j])) {
+                out(j, k) = kNaN;
+                continue;
+            }
+            const double lo = lerp(s(tilt.i0[j], pan.i0[k]), s(tilt.i0[j], pan.i1[k]), pan.w[k]);
+            const double hi = tilt.w[j] == 0.0 ? lo
+                                               : lerp(s(tilt.i1[j], pan.i0[k]),
+                                                      s(tilt.i1[j], pan.i1[k]), pan.w[k]);
+            out(j, k) = lerp(lo, hi, tilt.w[j]);
+        }
+    }
+    return out;
+}
+
+}  // namespace
+
+Bubble Bubble::resampled(const BubbleGrid& grid) const {
+    const Taps tilt = tilt_taps(grid_, grid), pan = pan_taps(grid_, grid);
+    Bubble out(grid);
+    out.ranges_ = resample_surface(ranges_, tilt, pan);
+    out.pose_ = pose_;
+    for (const auto& [name, values] : channels_)
+        out.channels_[name] = resample_surface(values, tilt, pan);
+    return out;
+}
+
 void Bubble::deform(double pan, double tilt, double value, double epsilon) {
     if (!std::isfinite(pan) || !std::isfinite(tilt) || std::abs(tilt) > 0.5 * M_PI + 1e-12)
         throw std::invalid_argument("direction must be a finite (pan, tilt) with |tilt| <= pi/2");

@@ -351,6 +351,16 @@ class Bubble:
             raise ValueError(f"dalpha must be finite, got {dalpha}")
         return Bubble(self._b.rotated(dalpha), self._grid)
 
+    def resampled(self, grid: BubbleGrid) -> Bubble:
+        """The surface on another ``grid`` (same pose), channels alike.
+
+        Bilinear interpolation, periodic in pan; target tilts outside this bubble's tilt range
+        are NaN; a NaN neighbour with non-zero weight gives NaN, a +inf one +inf. Exact where the
+        grids share directions.
+        """
+        grid = _check_grid(grid)
+        return Bubble(self._b.resampled(grid._g), grid)
+
     # ---------------------------------------------------------------------------- Appendix A
     def fourier(self, h1: int, h2: int) -> np.ndarray:
         """Double Fourier coefficients of the surface (Appendix A), shape ``(h1+1, h2+1, 4)``.
@@ -361,10 +371,12 @@ class Bubble:
         function vanishes identically (beta, nu for m = 0; mu, nu for n = 0) are 0.
 
         Least squares over the finite cells only: NaN (unknown) and +inf (open space) cells are
-        left out of the fit. Exact for a surface band-limited to ``(h1, h2)`` when the finite
-        cells determine it (a full grid with ``n_pan > 2 h1`` and ``n_tilt > 2 h2``); otherwise
-        the minimum-norm least-squares solution. Raises ValueError for negative harmonics or a
-        bubble without finite cells.
+        left out of the fit. The fit works in orthonormal (SVD) bases of the pan and tilt
+        factors, so it stays well conditioned on narrow tilt bands. Exact for a surface
+        band-limited to ``(h1, h2)`` when the finite cells determine it (a full grid with
+        ``n_pan > 2 h1`` and ``n_tilt > 2 h2``); otherwise the least-squares solution of minimum
+        norm in those bases (directions the grid cannot see get zero). Raises ValueError for
+        negative harmonics or a bubble without finite cells.
         """
         h1 = _as_int(h1, "h1")
         h2 = _as_int(h2, "h2")

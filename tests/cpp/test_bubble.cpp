@@ -208,3 +208,23 @@ TEST(Bubble, FeaturesFollowTheNearestReturn) {
     EXPECT_DOUBLE_EQ(b.channels().at("intensity")(1, 0), 20.0);
     EXPECT_TRUE(std::isnan(b.channels().at("intensity")(1, 1)));
 }
+
+TEST(Bubble, ResampledKeepsSharedDirectionsAndInterpolatesBetween) {
+    const BubbleGrid g(16, -0.5, 0.5, 5);
+    Surface r(5, 16);
+    for (int j = 0; j < 5; ++j)
+        for (int k = 0; k < 16; ++k) r(j, k) = 1.0 + k + 0.25 * j;
+    r(2, 5) = kNaN;
+    Bubble b(g, r, {1.0, 2.0, 0.5});
+    const BubbleGrid fine(32, -0.5, 0.5, 9);
+    const Bubble f = b.resampled(fine);
+    EXPECT_EQ(f.pose().alpha, 0.5);
+    EXPECT_DOUBLE_EQ(f.ranges()(0, 0), 1.0);
+    EXPECT_DOUBLE_EQ(f.ranges()(2, 6), r(1, 3));              // shared direction
+    EXPECT_DOUBLE_EQ(f.ranges()(0, 7), 4.5);                  // between pans 3 and 4
+    EXPECT_DOUBLE_EQ(f.ranges()(0, 31), 0.5 * (16.0 + 1.0));  // across the pan seam
+    EXPECT_DOUBLE_EQ(f.ranges()(1, 0), 1.125);                // between tilts 0 and 1
+    EXPECT_TRUE(std::isnan(f.ranges()(4, 10)));               // the NaN cell itself
+    EXPECT_TRUE(std::isnan(f.ranges()(4, 11)));               // a neighbour of it
+    EXPECT_TRUE(std::isnan(b.resampled(BubbleGrid(16, -0.9, 0.5, 8)).ranges()(0, 0)));
+}

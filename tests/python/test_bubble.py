@@ -199,3 +199,30 @@ def test_bad_arguments_name_themselves():
         Bubble.from_ranges(np.ones(g.shape), g, channels={"i": np.ones((3, 7))})
     with pytest.raises(ValueError, match="dalpha"):
         Bubble.from_ranges(np.ones(g.shape), g).rotated(float("nan"))
+
+
+def test_resampled_is_exact_on_shared_directions_and_bilinear_between():
+    g = BubbleGrid(36, -0.6, 0.4, 11)
+    tilt_linear = 2.0 + 0.5 * g.tilts[:, None] + np.zeros(g.shape)
+    rng = np.random.default_rng(1)
+    b = Bubble.from_ranges(
+        tilt_linear, g, pose=(1, 2, 3), channels={"i": rng.uniform(size=g.shape)}
+    )
+    same = b.resampled(g)
+    np.testing.assert_array_equal(same.ranges, b.ranges)
+    np.testing.assert_array_equal(same.channel("i"), b.channel("i"))
+    assert same.pose == b.pose
+    # twice the pans and tilts: old cells reappear exactly; a surface linear in tilt is exact
+    fine = BubbleGrid(72, -0.6, 0.4, 21)
+    f = b.resampled(fine)
+    np.testing.assert_allclose(f.ranges[::2, ::2], b.ranges, atol=1e-12)
+    np.testing.assert_allclose(f.ranges, 2.0 + 0.5 * fine.tilts[:, None] + 0 * f.ranges, atol=1e-12)
+    # the midpoint in pan (across the seam too) is the mean of its neighbours
+    np.testing.assert_allclose(
+        f.channel("i")[::2, 1::2], 0.5 * (b.channel("i") + np.roll(b.channel("i"), -1, axis=1))
+    )
+    # tilts beyond the bubble's band are unknown
+    wide = b.resampled(BubbleGrid(36, -1.0, 0.4, 15))
+    assert np.all(np.isnan(wide.ranges[wide.grid.tilts < -0.6 - 1e-9]))
+    with pytest.raises(TypeError, match="grid"):
+        b.resampled(None)

@@ -115,11 +115,19 @@ class Bubble {
     // dalpha. Channels are rotated the same way.
     Bubble rotated(double dalpha) const;
 
+    // The surface on another grid (same pose): bilinear interpolation, periodic in pan; tilts
+    // outside [tilt_min, tilt_max] of this bubble are NaN; a NaN neighbour with non-zero weight
+    // gives NaN, a +inf one +inf. Channels are resampled alike. Exact where both grids share
+    // directions.
+    Bubble resampled(const BubbleGrid& grid) const;
+
     // Least-squares double Fourier coefficients (Appendix A) of the finite cells; NaN (unknown) and
-    // +inf (open) cells are left out of the fit. The fit is exact for a surface band-limited to
-    // (h1, h2) when the finite cells determine it (e.g. a full grid with n_pan > 2 h1 and
-    // n_tilt > 2 h2); otherwise the minimum-norm least-squares solution is returned. Throws
-    // std::invalid_argument for negative h1/h2 or a bubble without finite cells.
+    // +inf (open) cells are left out of the fit. The fit runs in orthonormal (SVD) bases of the
+    // pan and tilt factors, so it stays well conditioned on narrow tilt bands. Exact for a
+    // surface band-limited to (h1, h2) when the finite cells determine it (e.g. a full grid with
+    // n_pan > 2 h1 and n_tilt > 2 h2); otherwise the least-squares solution of minimum norm in
+    // those bases (directions the grid cannot see get zero). Throws std::invalid_argument for
+    // negative h1/h2 or a bubble without finite cells.
     FourierCoefficients fourier(int h1, int h2) const;
 
     // One fixation of Appendix A: rho(o, t+) = rho(o, t-) + g_b(o) q(b, t), with b the viewing
