@@ -236,7 +236,7 @@ class TurnScanBackend:
             if d > last_d + 0.02:
                 last_progress, last_d = now, d
             if now - last_progress > 1.5:
-                ok, reason = False, "blocked"
+                ok, reason = False, "collision"  # no progress: the base is blocked
                 break
             if now - t0 > timeout:
                 ok, reason = False, "timeout"
@@ -288,10 +288,16 @@ class TurnScanBackend:
         # residual), and to the heading the base ends with (where the next bubble is taken).
         th0 = self._ref_heading if self._ref_heading is not None else self._pose()[2]
         self.rotate_to(wrap(th0 + dalpha))
+        p1 = self._pose()
         ok, done, reason = self.translate(distance)
-        th_end = self._pose()[2]
+        if not ok and reason in ("collision", "obstacle") and distance > 0:
+            # bumped (or about to): back off a little, so the next move can start
+            self.translate(-min(0.3, max(done, 0.0) + 0.1))
+        p2 = self._pose()
         self.moves += 1
-        return Motion(ok, (wrap(th_end - th0), done), reason, None, self.clock() - t0)
+        # The distance along the heading after the rotation (signed, back-off included).
+        along = (p2[0] - p1[0]) * math.cos(p1[2]) + (p2[1] - p1[1]) * math.sin(p1[2])
+        return Motion(ok, (wrap(p2[2] - th0), float(along)), reason, None, self.clock() - t0)
 
 
 def backend_from_clients(jaguar, hokuyo, **kwargs) -> TurnScanBackend:
