@@ -122,7 +122,7 @@ def run_loop_closure(seed: int = 0) -> dict:
             est = np.asarray(entry["estimate"])
             true = np.asarray(entry["true_pose"])
             d = bubble_descriptor(obs.ranges, m.descriptor_rows, m.descriptor_harmonics,
-                                  obs.max_range)  # fmt: skip
+                                  obs.max_range).astype(np.float16)  # fmt: skip
             a = tm.assign(est, d)
             trues = [np.hypot(*(p.true_pose[:2] - true[:2])) for p in tm.places()]
             near_truth = bool(trues) and min(trues) <= tau

@@ -354,9 +354,10 @@ class Explorer:
     def _make_place(self, obs: Observation) -> int:
         cfg = self.config
         m = cfg.map
+        # stored at half precision: an appearance signature needs no more (half the memory)
         desc = bubble_descriptor(
             obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
-        )
+        ).astype(np.float16)
         cands = []
         if self.directions is not None:
             obst = obstacle_mask(obs, cfg)
