@@ -17,7 +17,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bubble_explore.team import CoverageStrategy, TeamKnowledge, ThesisStrategy, explore_team
+from bubble_explore.team import (
+    CoverageStrategy,
+    TeamKnowledge,
+    ThesisStrategy,
+    explore_team,
+    resolve_world,
+)
 from bubble_explore.team.experiments import THESIS_STARTS, spread_starts
 
 LO, HI = np.array([-45.0, -100.0]), np.array([15.0, 20.0])
@@ -126,10 +132,51 @@ def team_runs(seed=0):
     return out
 
 
+def targets(seeds=(0, 1)):
+    """3 robots against one (same starts, same seeds), and the fault study."""
+    from bubble_explore.team.experiments import fault_study, single_reference, start_sets
+
+    rows = []
+    for strat in ("independent", "thesis", "thesis-prune", "coverage"):
+        tr, cr, ov = [], [], []
+        for sets in start_sets(3).values():
+            for st in sets:
+                for seed in seeds:
+                    ref = single_reference(resolve_world("planetary"), st, seed=seed)
+                    m = explore_team("planetary", st, strat, seed=seed).metrics
+                    tr.append(m["mission_time_s"] / ref["mission_time_s"])
+                    cr.append(m["true_coverage_m2"] / ref["true_coverage_m2"])
+                    ov.append(m["overlap"])
+        rows.append(
+            {
+                "strategy": strat,
+                "runs": len(tr),
+                "time_vs_single_mean": round(float(np.mean(tr)), 3),
+                "time_vs_single_max": round(float(np.max(tr)), 3),
+                "coverage_vs_single_mean": round(float(np.mean(cr)), 4),
+                "coverage_vs_single_min": round(float(np.min(cr)), 4),
+                "overlap_mean": round(float(np.mean(ov)), 3),
+            }
+        )
+    faults = {}
+    for strat in ("thesis", "thesis-prune", "coverage"):
+        fs = fault_study(strategy=strat, seeds=(0, 1, 2))
+        faults[strat] = {
+            k: {
+                "coverage_vs_fault_free_min": v["min_coverage_vs_fault_free"],
+                "coverage_vs_fault_free": v["coverage_vs_fault_free"],
+                "mission_time_s": [round(x, 1) for x in v["mission_time_s"]],
+                "overlap": v["overlap"],
+            }
+            for k, v in fs.items()
+        }
+    return {"three_robots": rows, "faults": faults}
+
+
 def main(out_dir: Path):
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    res = {"decision": decision_costs(), "teams": team_runs()}
+    res = {"decision": decision_costs(), "teams": team_runs(), "targets": targets()}
     (out_dir / "team_scale.json").write_text(json.dumps(res, indent=2))
     lines = [
         "# team_scale",
@@ -168,6 +215,36 @@ def main(out_dir: Path):
             f"{r['covered_fraction']:.3f} | {r['overlap']:.2f} | {r['places']} | "
             f"{r['decision_ms_mean']} | {r['wall_s']} |"
         )
+    lines += [
+        "",
+        "3 robots against single robots from the same starts (planetary field, near and far start",
+        "sets, 2 seeds each; target: time <= 0.45x with coverage >= 0.95x):",
+        "",
+        "| strategy | runs | time vs single (mean / max) | true coverage vs single (mean / min) "
+        "| overlap |",
+        "|---|---|---|---|---|",
+    ]
+    for r in res["targets"]["three_robots"]:
+        lines.append(
+            f"| {r['strategy']} | {r['runs']} | {r['time_vs_single_mean']} / "
+            f"{r['time_vs_single_max']} | {r['coverage_vs_single_mean']} / "
+            f"{r['coverage_vs_single_min']} | {r['overlap_mean']} |"
+        )
+    lines += [
+        "",
+        "Faults (3 robots from Table 3.1's first three starts, seeds 0-2; target: coverage",
+        ">= 0.95x the fault-free run with 30 % loss or a robot dying at 30 % of the mission):",
+        "",
+        "| strategy | case | min coverage vs fault-free | mission s (per seed) | overlap |",
+        "|---|---|---|---|---|",
+    ]
+    for strat, cases in res["targets"]["faults"].items():
+        for name, v in cases.items():
+            lines.append(
+                f"| {strat} | {name} | {v['coverage_vs_fault_free_min']} | "
+                f"{', '.join(f'{t:.0f}' for t in v['mission_time_s'])} | "
+                f"{', '.join(f'{o:.2f}' for o in v['overlap'])} |"
+            )
     (out_dir / "team_scale.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return res

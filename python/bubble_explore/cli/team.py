@@ -36,7 +36,9 @@ def team_cmd(
     world: str = typer.Option("planetary", help="open | planetary | webots_outdoor"),
     start: list[str] = typer.Option(None, help="x,y[,alpha]; repeat once per robot"),  # noqa: B008
     robots: int = typer.Option(3, help="team size when --start is not given"),
-    strategy: str = typer.Option("coverage", help="independent | thesis | coverage"),
+    strategy: str = typer.Option(
+        "coverage", help="independent | thesis | thesis-literal | thesis-prune | coverage"
+    ),
     seed: int = typer.Option(0),
     loss: float = typer.Option(0.0, help="message loss probability, 0-0.5"),
     delay: float = typer.Option(0.0, help="mean extra message delay, s"),
@@ -119,7 +121,7 @@ UNITS_NOTE = (
 def table_4_1_cmd(
     out: Path = typer.Option(Path("reproduce_out/table-4.1")),  # noqa: B008
     seeds: int = typer.Option(2, help="seeds per start set"),
-    strategies: str = typer.Option("thesis,coverage"),
+    strategies: str = typer.Option("thesis,thesis-prune,coverage"),
 ):
     """Table 4.1: 2-4 robots on the p2at_met-like field from near and far starts."""
     from bubble_explore.team.experiments import table_4_1
@@ -142,7 +144,7 @@ def table_4_1_cmd(
 def figure_4_5_cmd(
     out: Path = typer.Option(Path("reproduce_out/figure-4.5")),  # noqa: B008
     seeds: int = typer.Option(2),
-    strategies: str = typer.Option("independent,thesis,coverage"),
+    strategies: str = typer.Option("independent,thesis,thesis-prune,coverage"),
 ):
     """Figure 4.5: mission time against team size 1-4."""
     from bubble_explore.team.experiments import figure_4_5

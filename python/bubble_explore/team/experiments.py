@@ -94,7 +94,11 @@ def single_reference(world, starts, seed=0, params=None):
 
 
 def table_4_1(
-    strategies=("thesis", "coverage"), seeds=(0, 1), world="planetary", params=None, examples=None
+    strategies=("thesis", "thesis-prune", "coverage"),
+    seeds=(0, 1),
+    world="planetary",
+    params=None,
+    examples=None,
 ):
     """Rows per (strategy, team size): distance/area per robot (mean, std), total area, time.
 
@@ -148,7 +152,11 @@ def table_4_1(
     return rows
 
 
-def figure_4_5(strategies=("independent", "thesis", "coverage"), seeds=(0, 1), world="planetary"):
+def figure_4_5(
+    strategies=("independent", "thesis", "thesis-prune", "coverage"),
+    seeds=(0, 1),
+    world="planetary",
+):
     """Mission time against team size 1-4 (mean over the far and near start sets and seeds)."""
     w = resolve_world(world)
     out = {}

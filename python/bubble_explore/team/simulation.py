@@ -171,7 +171,7 @@ def simulate(
     recs = []
     for i, s in enumerate(starts):
         robot = factory(i, s, child[i])
-        kn = TeamKnowledge(i, coverage_radius=params.coverage_radius)
+        kn = TeamKnowledge(i, coverage_radius=params.coverage_radius, tau_p=params.tau_p)
         for j, sj in enumerate(starts):  # known initial relative poses
             if j != i:
                 kn.receive_position(j, 0, sj[:2], 0.0)

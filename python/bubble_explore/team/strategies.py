@@ -7,7 +7,9 @@ candidate for now (the robot may come back to it later, when the knowledge has c
 
 - ``independent``: every robot explores as if alone (phi = nu * rho, eq. 3.3).
 - ``thesis``: eq. 4.1 in the log domain (``utility.thesis_log_utility``), the potential new place
-  read as the planned arrival point; ``thesis-literal`` reads c_i + u/|u| as 1 m along u.
+  read as the planned arrival point; ``thesis-literal`` reads c_i + u/|u| as 1 m along u;
+  ``thesis-prune`` adds 3.3.4's pruning for the places heard from the others (a candidate whose
+  planned place lies within tau_p of one is pruned), a reading of "known nodes" over the team.
 - ``coverage`` (ours): penalize the places the others have covered rather than their positions.
   A candidate whose potential place is already covered by the team's places (disks of the coverage
   radius around every position heard of) is pruned; a candidate heading where another robot has
@@ -32,6 +34,7 @@ class TeamKnowledge:
     robot: int
     floor: float = 0.5
     coverage_radius: float = 7.0
+    tau_p: float = 8.0  # loop-closure radius (3.15), for team-wide pruning
     current: dict = field(default_factory=dict)  # j -> np.array([x, y]) latest position
     heard_at: dict = field(default_factory=dict)  # j -> receive time of the latest message
     seq: dict = field(default_factory=dict)  # j -> set of position sequence numbers received
@@ -119,11 +122,14 @@ class ThesisStrategy(Strategy):
 
     name = "thesis"
 
-    def __init__(self, lookahead: float | None = None, exact: bool = False):
+    def __init__(self, lookahead: float | None = None, exact: bool = False, prune: bool = False):
         self.lookahead = lookahead
         self.exact = exact
+        self.prune = bool(prune)
         if lookahead is not None:
             self.name = "thesis-literal" if lookahead == 1.0 else f"thesis-lookahead-{lookahead:g}"
+        if self.prune:
+            self.name = "thesis-prune"
 
     def scores(self, origin, targets, base, knowledge):
         targets = np.asarray(targets, dtype=float)
@@ -139,6 +145,10 @@ class ThesisStrategy(Strategy):
             floor=knowledge.floor,
             exact=self.exact,
         )
+        if self.prune:  # 3.3.4 over the team: a candidate leading to a place heard of is pruned
+            log_phi = np.where(
+                knowledge.seen.any_within(targets, knowledge.tau_p), -np.inf, log_phi
+            )
         return log_phi
 
 
@@ -226,6 +236,8 @@ STRATEGIES = {
     "thesis": ThesisStrategy,
     # c_i + u / |u| read literally: the potential place 1 m along the direction.
     "thesis-literal": lambda: ThesisStrategy(lookahead=1.0),
+    # eq. 4.1 plus 3.3.4's pruning applied to the places heard from the others.
+    "thesis-prune": lambda: ThesisStrategy(prune=True),
     "coverage": CoverageStrategy,
 }
 
