@@ -129,6 +129,21 @@ def team_runs(seed=0):
                 float(np.mean([r["decision_ms_mean"] for r in m["per_robot"]])), 4
             ),
         }
+    from bubble_explore.team import explore as explore_sim
+
+    t0 = time.perf_counter()
+    m = explore_sim("webots_outdoor", [], robots=16, seed=seed).metrics
+    out["16 (Explorer on the simulator, webots_outdoor)"] = {
+        "wall_s": round(time.perf_counter() - t0, 3),
+        "mission_time_s": m["mission_time_s"],
+        "true_coverage_m2": m["true_coverage_m2"],
+        "covered_fraction": m["covered_fraction"],
+        "overlap": m["overlap"],
+        "places": m["places"],
+        "decision_ms_mean": round(
+            float(np.mean([r["decision_ms_mean"] for r in m["per_robot"]])), 4
+        ),
+    }
     return out
 
 

@@ -219,3 +219,15 @@ def test_survivors_take_over_the_work_a_dead_robot_left():
     off = explore_team(world, starts, seed=2, faults=Faults(deaths={1: "30%"}, handover=False))
     assert off.metrics["true_coverage_m2"] < res.metrics["true_coverage_m2"]
     assert all(len(r.attempted) == 0 for r in off.run.records)
+
+
+def test_a_sixteen_robot_team_runs_and_finishes():
+    from bubble_explore.team.experiments import spread_starts
+
+    starts = spread_starts("planetary", 16)
+    assert len({tuple(s) for s in starts}) == 16
+    res = explore_team("planetary", starts, seed=0)
+    recs = res.run.records
+    assert len(recs) == 16 and all(r.robot.finished for r in recs)
+    assert all(r.robot.moves >= 1 for r in recs)
+    assert res.metrics["covered_fraction"] > 0.6

@@ -182,6 +182,24 @@ class ExplorerRobot:
         self.moves += 1
 
 
+def _lattice_starts(world, n: int, clearance: float = 1.0) -> list:
+    """``n`` free start poses on a lattice over a simulator world (for large teams)."""
+    xmin, xmax, ymin, ymax = world.bounds
+    k = 1
+    while k < 64:
+        nx_ = max(1, int(round(math.sqrt(k * n * (xmax - xmin) / (ymax - ymin)))))
+        ny_ = max(1, int(math.ceil(k * n / nx_)))
+        xs = xmin + (np.arange(nx_) + 0.5) * (xmax - xmin) / nx_
+        ys = ymin + (np.arange(ny_) + 0.5) * (ymax - ymin) / ny_
+        pts = [(float(x), float(y), 0.0) for y in ys for x in xs
+               if world.is_free(float(x), float(y), radius=clearance)]  # fmt: skip
+        if len(pts) >= n:
+            idx = np.linspace(0, len(pts) - 1, n).round().astype(int)
+            return [pts[i] for i in idx]
+        k *= 2
+    raise ValueError(f"robots: could not find {n} free starts in {world!r}")
+
+
 def free_area(world):
     """Where the robots may go less the obstacles' footprints (shapely)."""
     import shapely
@@ -225,18 +243,15 @@ def explore(
 
     config = config or ExploreConfig()
     w = ex_resolve(world, config, seed)
-    starts = [list(s) for s in (np.atleast_2d(np.asarray(starts, dtype=float)))]
+    arr = np.asarray(starts if starts is not None else [], dtype=float)
+    starts = [] if arr.size == 0 else [list(s) for s in np.atleast_2d(arr)]
     robots = len(starts) if robots is None else int(robots)
     if robots < 1:
         raise ValueError(f"robots: expected >= 1, got {robots}")
     pool = list(getattr(w, "starts", []) or [])
-    while len(starts) < robots:
-        extra = pool[len(starts)] if len(starts) < len(pool) else None
-        if extra is None:
-            b = starts[0]
-            k = len(starts)
-            extra = (b[0] + 3.0 * k, b[1], b[2] if len(b) > 2 else 0.0)
-        starts.append(list(extra))
+    if len(starts) < robots:
+        pool = pool[len(starts) :] + _lattice_starts(w, robots)
+        starts += [list(p) for p in pool[: robots - len(starts)]]
     starts = [check_start(w, s) for s in starts[:robots]]
     w.free_area = free_area(w) if not hasattr(w, "free_area") else w.free_area
     # The team's coverage disks: one move's length around every place heard of.
