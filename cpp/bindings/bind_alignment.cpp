@@ -23,7 +23,7 @@ void bind_alignment(pybind11::module_& m) {
             HeadingResult r;
             {
                 py::gil_scoped_release release;
-                r = HeadingOffset(grid, Surface(expected), Surface(actual), p);
+                r = HeadingOffset(grid, expected, actual, p);
             }
             py::dict out;
             out["dalpha"] = r.dalpha;
@@ -35,7 +35,7 @@ void bind_alignment(pybind11::module_& m) {
         },
         py::arg("grid"), py::arg("expected"), py::arg("actual"), py::arg("refine") = true,
         py::arg("refine_iterations") = 10, py::arg("min_overlap") = 0.2,
-        py::arg("coarse_rows") = 12);
+        py::arg("coarse_rows") = 8);
 
     m.def(
         "_translation_offset",
@@ -46,7 +46,7 @@ void bind_alignment(pybind11::module_& m) {
             p.pan_window = pan_window;
             p.tilt_window = tilt_window;
             p.both_ways = both_ways;
-            const TranslationResult r = TranslationOffset(grid, Surface(before), Surface(after), p);
+            const TranslationResult r = TranslationOffset(grid, before, after, p);
             return py::make_tuple(r.distance, r.spread, r.used);
         },
         py::arg("grid"), py::arg("before"), py::arg("after"), py::arg("motion_pan"),
@@ -55,7 +55,7 @@ void bind_alignment(pybind11::module_& m) {
     m.def(
         "_predict_bubble",
         [](const BubbleGrid& grid, const Ref& ranges, double x, double y, double alpha) {
-            return PredictBubble(grid, Surface(ranges), Pose2{x, y, alpha});
+            return PredictBubble(grid, ranges, Pose2{x, y, alpha});
         },
         py::arg("grid"), py::arg("ranges"), py::arg("x"), py::arg("y"), py::arg("alpha"));
 
@@ -81,7 +81,7 @@ void bind_alignment(pybind11::module_& m) {
             AlignResult r;
             {
                 py::gil_scoped_release release;
-                r = Align(grid, Surface(reference), Surface(current), Pose2{x, y, alpha}, p);
+                r = Align(grid, reference, current, Pose2{x, y, alpha}, p);
             }
             py::dict out;
             out["motion"] = py::make_tuple(r.motion.x, r.motion.y, r.motion.alpha);

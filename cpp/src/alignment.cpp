@@ -18,7 +18,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kTwoPi = 2.0 * M_PI;
 
-void CheckShape(const BubbleGrid& grid, const Surface& s, const char* fn, const char* name) {
+void CheckShape(const BubbleGrid& grid, const SurfaceRef& s, const char* fn, const char* name) {
     if (s.rows() != grid.n_tilt() || s.cols() != grid.n_pan()) {
         std::ostringstream err;
         err << fn << ": " << name << " must have shape (n_tilt, n_pan) = (" << grid.n_tilt() << ", "
@@ -45,7 +45,8 @@ double Median(std::vector<double>& v) {
 bool Project(const BubbleGrid& g, double x, double y, double z, int& j, int& k) {
     double pan = std::atan2(y, x);
     if (pan < 0) pan += kTwoPi;
-    k = Mod(static_cast<int>(std::lround(pan / g.pan_step())), g.n_pan());
+    k = static_cast<int>(pan / g.pan_step() + 0.5);
+    if (k >= g.n_pan()) k -= g.n_pan();
     const double tilt = std::atan2(z, std::hypot(x, y));
     if (g.n_tilt() == 1) {
         j = 0;
@@ -53,7 +54,7 @@ bool Project(const BubbleGrid& g, double x, double y, double z, int& j, int& k) 
     }
     const double fj = (tilt - g.tilt_min()) / g.tilt_step();
     if (fj < -0.5 || fj > g.n_tilt() - 0.5) return false;
-    j = std::clamp(static_cast<int>(std::lround(fj)), 0, g.n_tilt() - 1);
+    j = std::clamp(static_cast<int>(fj + 0.5), 0, g.n_tilt() - 1);
     return true;
 }
 
@@ -65,17 +66,28 @@ struct GridCloud {
     std::vector<std::uint8_t> valid;
 };
 
-GridCloud MakeCloud(const BubbleGrid& grid, const Surface& ranges, const AlignParams& params) {
+// Normals are computed on every `stride`-th row and column only (stride 1: everywhere).
+GridCloud MakeCloud(const BubbleGrid& grid, const SurfaceRef& ranges, const AlignParams& params,
+                    int stride) {
     const int nt = grid.n_tilt(), np = grid.n_pan();
     const int span = std::max(1, params.normal_span);
     GridCloud out;
     out.points.resize(static_cast<size_t>(nt) * np);
     out.normals.resize(out.points.size());
     out.valid.assign(out.points.size(), 0);
-    for (int j = 0; j < nt; ++j)
-        for (int k = 0; k < np; ++k)
-            if (std::isfinite(ranges(j, k)))
-                out.points[j * np + k] = ranges(j, k) * grid.direction(j, k);
+    std::vector<double> cp(np), sp(np);
+    for (int k = 0; k < np; ++k) {
+        cp[k] = std::cos(grid.pan(k));
+        sp[k] = std::sin(grid.pan(k));
+    }
+    for (int j = 0; j < nt; ++j) {
+        const double ct = std::cos(grid.tilt(j)), st = std::sin(grid.tilt(j));
+        const double* row = ranges.row(j).data();
+        for (int k = 0; k < np; ++k) {
+            const double r = row[k];
+            if (std::isfinite(r)) out.points[j * np + k] = {r * ct * cp[k], r * ct * sp[k], r * st};
+        }
+    }
     // Cells from (j, k) `span` steps along (dj, dk) all finite and continuous in range.
     auto smooth = [&](int j, int k, int dj, int dk) {
         double prev = ranges(j, k);
@@ -88,8 +100,8 @@ GridCloud MakeCloud(const BubbleGrid& grid, const Surface& ranges, const AlignPa
         }
         return true;
     };
-    for (int j = 0; j < nt; ++j) {
-        for (int k = 0; k < np; ++k) {
+    for (int j = 0; j < nt; j += stride) {
+        for (int k = 0; k < np; k += stride) {
             if (!std::isfinite(ranges(j, k))) continue;
             if (!smooth(j, k, 0, -1) || !smooth(j, k, 0, 1)) continue;
             const Eigen::Vector3d tp =
@@ -117,8 +129,8 @@ GridCloud MakeCloud(const BubbleGrid& grid, const Surface& ranges, const AlignPa
 
 }  // namespace
 
-HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, const Surface& actual,
-                            const HeadingParams& params) {
+HeadingResult HeadingOffset(const BubbleGrid& grid, const SurfaceRef& expected,
+                            const SurfaceRef& actual, const HeadingParams& params) {
     CheckShape(grid, expected, "HeadingOffset", "expected");
     CheckShape(grid, actual, "HeadingOffset", "actual");
     if (!(params.min_overlap >= 0.0 && params.min_overlap <= 1.0))
@@ -228,10 +240,12 @@ HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, con
             pr[np + 2] = er[0];
             pr[np + 3] = er[1];
         }
+        // The refinement reads every refine_row_stride-th parallel.
+        const int rs = std::max(1, params.refine_row_stride);
         double noise_var = 0.0;
         {
             std::vector<double> d2;
-            for (int j = 0; j < nt; ++j) {
+            for (int j = 0; j < nt; j += rs) {
                 const double* er = expected.row(j).data();
                 for (int k = 1; k + 1 < np; k += 5) {
                     const double a = er[k - 1], b = er[k], c = er[k + 1];
@@ -259,8 +273,8 @@ HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, con
             const double d2 = 0.5 * (-9 * f2 + 8 * f + 1), d3 = 0.5 * (3 * f2 - 2 * f);
             double h = 0.0, b = 0.0, wsum = 0.0;
             std::vector<double> sample;
-            const int kstep = scale_pass ? 4 : 1;
-            for (int j = 0; j < nt; ++j) {
+            const int kstep = scale_pass ? 8 : 1;
+            for (int j = 0; j < nt; j += rs) {
                 const double* ar = actual.row(j).data();
                 const double* pr = pad.data() + static_cast<size_t>(j) * w;
                 for (int k = 0; k < np; k += kstep) {
@@ -306,8 +320,8 @@ HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, con
     return out;
 }
 
-TranslationResult TranslationOffset(const BubbleGrid& grid, const Surface& before,
-                                    const Surface& after, const TranslationParams& params) {
+TranslationResult TranslationOffset(const BubbleGrid& grid, const SurfaceRef& before,
+                                    const SurfaceRef& after, const TranslationParams& params) {
     CheckShape(grid, before, "TranslationOffset", "before");
     CheckShape(grid, after, "TranslationOffset", "after");
     if (!(params.pan_window >= 0.0 && params.pan_window < M_PI / 2))
@@ -347,7 +361,7 @@ TranslationResult TranslationOffset(const BubbleGrid& grid, const Surface& befor
     return out;
 }
 
-Surface PredictBubble(const BubbleGrid& grid, const Surface& ranges, const Pose2& motion) {
+Surface PredictBubble(const BubbleGrid& grid, const SurfaceRef& ranges, const Pose2& motion) {
     CheckShape(grid, ranges, "PredictBubble", "ranges");
     if (!std::isfinite(motion.x) || !std::isfinite(motion.y) || !std::isfinite(motion.alpha))
         throw std::invalid_argument("PredictBubble: motion must be finite");
@@ -381,7 +395,7 @@ Surface PredictBubble(const BubbleGrid& grid, const Surface& ranges, const Pose2
     return out;
 }
 
-AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surface& current,
+AlignResult Align(const BubbleGrid& grid, const SurfaceRef& reference, const SurfaceRef& current,
                   const Pose2& initial, const AlignParams& params) {
     CheckShape(grid, reference, "Align", "reference");
     CheckShape(grid, current, "Align", "current");
@@ -395,8 +409,8 @@ AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surfac
         throw std::invalid_argument("Align: initial must be finite");
     const int nt = grid.n_tilt(), np = grid.n_pan();
 
-    const GridCloud ref = MakeCloud(grid, reference, params);
-    const GridCloud cur = MakeCloud(grid, current, params);
+    const GridCloud ref = MakeCloud(grid, reference, params, 1);
+    const GridCloud cur = MakeCloud(grid, current, params, params.stride);
     // The current bubble's cells with a normal, every stride-th in pan and tilt.
     std::vector<int> cp;
     for (int j = 0; j < nt; j += params.stride)

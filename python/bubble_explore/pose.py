@@ -146,7 +146,7 @@ def _motion(value, name) -> tuple[float, float, float]:
 
 def heading_offset(
     expected, actual, *, grid=None, refine: bool = True, refine_iterations: int = 10,
-    min_overlap: float = 0.2, coarse_rows: int = 12,
+    min_overlap: float = 0.2, coarse_rows: int = 8,
 ) -> HeadingOffset:  # fmt: skip
     """Rotation (3.8) that maps ``expected`` onto ``actual``: ``actual(f1) = expected(f1 +
     dalpha)``, i.e. ``actual ~ expected.rotated(dalpha)``. Refined below one pan step unless

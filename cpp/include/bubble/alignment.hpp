@@ -16,14 +16,18 @@
 
 namespace bubble {
 
+// Read-only view of a surface (no copy from numpy or from a Surface).
+using SurfaceRef = Eigen::Ref<const Surface>;
+
 struct HeadingParams {
     // Refine the best whole pan shift below one step (parabola, then Gauss-Newton on the shift
     // with Catmull-Rom interpolation in pan and Huber weights).
     bool refine = true;
     int refine_iterations = 10;
-    // The whole-step search uses at most this many parallels (evenly spread); the refinement
-    // uses them all.
-    int coarse_rows = 12;
+    // The whole-step search uses at most this many parallels (evenly spread).
+    int coarse_rows = 8;
+    // The refinement uses every refine_row_stride-th parallel.
+    int refine_row_stride = 2;
     // Cells overlapping in fewer than this fraction of the valid cells do not count as a shift.
     double min_overlap = 0.2;
 };
@@ -38,8 +42,8 @@ struct HeadingResult {
     int overlap = 0;        // cells compared at the best shift
 };
 
-HeadingResult HeadingOffset(const BubbleGrid& grid, const Surface& expected, const Surface& actual,
-                            const HeadingParams& params = {});
+HeadingResult HeadingOffset(const BubbleGrid& grid, const SurfaceRef& expected,
+                            const SurfaceRef& actual, const HeadingParams& params = {});
 
 struct TranslationParams {
     double motion_pan = 0.0;  // pan of the direction of motion in the bubble (rad)
@@ -61,13 +65,13 @@ struct TranslationResult {
     int used = 0;         // cell pairs in the window
 };
 
-TranslationResult TranslationOffset(const BubbleGrid& grid, const Surface& before,
-                                    const Surface& after, const TranslationParams& params = {});
+TranslationResult TranslationOffset(const BubbleGrid& grid, const SurfaceRef& before,
+                                    const SurfaceRef& after, const TranslationParams& params = {});
 
 // The previous bubble `ranges` seen from `motion` (the new pose in the previous robot frame):
 // every finite cell moves to o' = d(o) (3.5), nearest return kept when several land on one cell;
 // +inf cells keep their (rotated) direction; cells nothing maps to are NaN (the bump removed).
-Surface PredictBubble(const BubbleGrid& grid, const Surface& ranges, const Pose2& motion);
+Surface PredictBubble(const BubbleGrid& grid, const SurfaceRef& ranges, const Pose2& motion);
 
 struct AlignParams {
     int max_iterations = 30;
@@ -108,7 +112,7 @@ struct AlignResult {
 
 // Planar (x, y, yaw) alignment of `current` onto `reference`, both taken by a sensor at the same
 // height on a level base, from `initial` (odometry).
-AlignResult Align(const BubbleGrid& grid, const Surface& reference, const Surface& current,
+AlignResult Align(const BubbleGrid& grid, const SurfaceRef& reference, const SurfaceRef& current,
                   const Pose2& initial, const AlignParams& params = {});
 
 enum class SlopeModel {
