@@ -38,3 +38,4 @@ from bubble_explore.cli import team  # noqa: E402,F401
 from bubble_explore.cli import sim  # noqa: E402,F401
 from bubble_explore.cli import explore  # noqa: E402,F401
 from bubble_explore.cli import replay  # noqa: E402,F401
+from bubble_explore.cli import directions  # noqa: E402,F401
