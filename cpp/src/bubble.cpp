@@ -52,12 +52,35 @@ inline double atan_unit(double t) {
 #if BUBBLE_HAVE_AVX2_KERNEL
 // atan_unit on four lanes.
 __attribute__((target("avx2,fma"))) inline __m256d atan_unit4(__m256d t) {
-    const __m256d t2 = _mm256_mul_pd(t, t);
-    __m256d p = _mm256_set1_pd(kAtanCoeffs[8]);
-    for (int i = 7; i >= 0; --i) p = _mm256_fmadd_pd(p, t2, _mm256_set1_pd(kAtanCoeffs[i]));
+    // Estrin's scheme: the same polynomial as atan_unit with a shorter dependency chain.
+    __m256d c[9];
+    for (int i = 0; i < 9; ++i) c[i] = _mm256_set1_pd(kAtanCoeffs[i]);
+    const __m256d s = _mm256_mul_pd(t, t), s2 = _mm256_mul_pd(s, s), s4 = _mm256_mul_pd(s2, s2);
+    const __m256d p01 = _mm256_fmadd_pd(c[1], s, c[0]), p23 = _mm256_fmadd_pd(c[3], s, c[2]);
+    const __m256d p45 = _mm256_fmadd_pd(c[5], s, c[4]), p67 = _mm256_fmadd_pd(c[7], s, c[6]);
+    const __m256d p03 = _mm256_fmadd_pd(p23, s2, p01), p47 = _mm256_fmadd_pd(p67, s2, p45);
+    const __m256d p = _mm256_fmadd_pd(_mm256_fmadd_pd(c[8], s4, p47), s4, p03);
     return _mm256_mul_pd(p, t);
 }
 #endif
+
+// atan_unit on eight float lanes (the same polynomial rounded to float).
+__attribute__((target("avx2,fma"))) inline __m256 atan_unit8(__m256 t) {
+    __m256 c[9];
+    for (int i = 0; i < 9; ++i) c[i] = _mm256_set1_ps(static_cast<float>(kAtanCoeffs[i]));
+    const __m256 s = _mm256_mul_ps(t, t), s2 = _mm256_mul_ps(s, s), s4 = _mm256_mul_ps(s2, s2);
+    const __m256 p01 = _mm256_fmadd_ps(c[1], s, c[0]), p23 = _mm256_fmadd_ps(c[3], s, c[2]);
+    const __m256 p45 = _mm256_fmadd_ps(c[5], s, c[4]), p67 = _mm256_fmadd_ps(c[7], s, c[6]);
+    const __m256 p03 = _mm256_fmadd_ps(p23, s2, p01), p47 = _mm256_fmadd_ps(p67, s2, p45);
+    const __m256 p = _mm256_fmadd_ps(_mm256_fmadd_ps(c[8], s4, p47), s4, p03);
+    return _mm256_mul_ps(p, t);
+}
+
+// Two masks of four doubles -> one mask of eight floats (lanes A0..A3, B0..B3).
+__attribute__((target("avx2"))) inline __m256 pack_masks(__m256d a, __m256d b) {
+    const __m256 s = _mm256_shuffle_ps(_mm256_castpd_ps(a), _mm256_castpd_ps(b), 0b10001000);
+    return _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(s), 0b11011000));
+}
 
 // Branch-free `p > q ? a : b`. Data-dependent branches on random directions mispredict and
 // serialise the pipeline; SSE2 masks keep the per-point arithmetic overlapped.
@@ -117,7 +140,16 @@ class CellIndexer {
           tilt_min_(g.tilt_min()),
           inv_tilt_(g.n_tilt() > 1 ? 1.0 / g.tilt_step() : 1.0 / g.pan_step()),
           pan_slack_(4.0 * kAtanError * inv_pan_),
-          tilt_slack_(4.0 * kAtanError * inv_tilt_) {}
+          tilt_slack_(4.0 * kAtanError * inv_tilt_) {
+        // The float kernel: angles within kFloatError rad, plus the rounding of values up to
+        // n_pan (pan) or the tilt span in cells; usable while cells and slacks stay small.
+        constexpr double kFloatError = 2e-6, kUlp = 6e-8;
+        pan_slack_f_ = kFloatError * inv_pan_ + 4.0 * n_pan_ * kUlp;
+        tilt_slack_f_ = kFloatError * inv_tilt_ +
+                        4.0 * (n_tilt_ + (std::abs(tilt_min_) + M_PI) * inv_tilt_) * kUlp;
+        use_float_ = static_cast<double>(n_pan_) * n_tilt_ < (1 << 24) && pan_slack_f_ < 0.05 &&
+                     tilt_slack_f_ < 0.05;
+    }
 
     // Branch-free fast path (vectorizable): a cell, kOutside, or kAmbiguous (near a boundary).
     // With one tilt the band [tilt - pan_step/2, tilt + pan_step/2] is "cell" 0.
@@ -162,7 +194,10 @@ class CellIndexer {
         int q = 0;
         bool finite = true;
 #if BUBBLE_HAVE_AVX2_KERNEL
-        if (stride == 3 && cpu_has_avx2()) q = block_avx2(xyz, m, max_r2, cells, r2s, &finite);
+        if (stride == 3 && cpu_has_avx2()) {
+            if (use_float_) q = block_avx2_f32(xyz, m, max_r2, cells, r2s, &finite);
+            q += block_avx2(xyz + 3 * q, m - q, max_r2, cells + q, r2s + q, &finite);
+        }
 #endif
         for (; q < m; ++q) {
             const double* p = xyz + q * stride;
@@ -196,6 +231,101 @@ class CellIndexer {
     static bool cpu_has_avx2() {
         static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
         return has;
+    }
+
+    // block() on eight contiguous points at a time with the angles in float (ranges stay
+    // double); returns how many points it handled (a multiple of 8).
+    __attribute__((target("avx2,fma"))) int block_avx2_f32(const double* xyz, int m, double max_r2,
+                                                           int* cells, double* r2s,
+                                                           bool* finite) const {
+        const __m256 sign = _mm256_set1_ps(-0.0f);
+        const __m256 tiny = _mm256_set1_ps(std::numeric_limits<float>::min());
+        const __m256 lo_scale = _mm256_set1_ps(1e-18f), hi_scale = _mm256_set1_ps(1e18f);
+        const __m256 half_pi = _mm256_set1_ps(static_cast<float>(0.5 * M_PI));
+        const __m256 pi = _mm256_set1_ps(static_cast<float>(M_PI));
+        const __m256 two_pi = _mm256_set1_ps(static_cast<float>(kTwoPi));
+        const __m256 zero = _mm256_setzero_ps(), half = _mm256_set1_ps(0.5f);
+        const __m256 one = _mm256_set1_ps(1.0f);
+        const __m256 tmin = _mm256_set1_ps(static_cast<float>(tilt_min_));
+        const __m256 itilt = _mm256_set1_ps(static_cast<float>(inv_tilt_));
+        const __m256 ipan = _mm256_set1_ps(static_cast<float>(inv_pan_));
+        const __m256 npan = _mm256_set1_ps(static_cast<float>(n_pan_));
+        const __m256 rows = _mm256_set1_ps(static_cast<float>(n_tilt_ > 1 ? n_tilt_ : 1));
+        const __m256 ts = _mm256_set1_ps(static_cast<float>(tilt_slack_f_));
+        const __m256 ps = _mm256_set1_ps(static_cast<float>(pan_slack_f_));
+        const __m256 outside = _mm256_set1_ps(kOutside), ambig = _mm256_set1_ps(kAmbiguous);
+        const __m256d mr2 = _mm256_set1_pd(max_r2), dzero = _mm256_setzero_pd();
+        const __m256d dmax = _mm256_set1_pd(std::numeric_limits<double>::max());
+        __m256d bad = _mm256_setzero_pd();
+        int q = 0;
+        for (; q + 8 <= m; q += 8) {
+            __m256d Xd[2], Yd[2], Zd[2], in_range[2];
+            for (int g = 0; g < 2; ++g) {
+                const double* row = xyz + 3 * (q + 4 * g);
+                const __m256d ra = _mm256_loadu_pd(row);
+                const __m256d rb = _mm256_loadu_pd(row + 4);
+                const __m256d rc = _mm256_loadu_pd(row + 8);
+                Xd[g] = _mm256_permute4x64_pd(
+                    _mm256_blend_pd(_mm256_blend_pd(ra, rb, 0b0100), rc, 0b0010), 0b01101100);
+                Yd[g] = _mm256_permute4x64_pd(
+                    _mm256_blend_pd(_mm256_blend_pd(ra, rb, 0b1001), rc, 0b0100), 0b10110001);
+                Zd[g] = _mm256_permute4x64_pd(
+                    _mm256_blend_pd(_mm256_blend_pd(ra, rb, 0b0010), rc, 0b1001), 0b11000110);
+                __m256d xx = _mm256_mul_pd(Xd[g], Xd[g]), yy = _mm256_mul_pd(Yd[g], Yd[g]);
+                __m256d zz = _mm256_mul_pd(Zd[g], Zd[g]);
+                __asm__("" : "+x"(xx), "+x"(yy), "+x"(zz));  // no FMA: round as scalar code
+                const __m256d R2 = _mm256_add_pd(_mm256_add_pd(xx, yy), zz);
+                _mm256_storeu_pd(r2s + q + 4 * g, R2);
+                bad = _mm256_or_pd(bad, _mm256_cmp_pd(R2, dmax, _CMP_NLE_UQ));
+                in_range[g] = _mm256_and_pd(_mm256_cmp_pd(R2, mr2, _CMP_LE_OQ),
+                                            _mm256_cmp_pd(R2, dzero, _CMP_GT_OQ));
+            }
+            const __m256 X = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm256_cvtpd_ps(Xd[0])),
+                                                  _mm256_cvtpd_ps(Xd[1]), 1);
+            const __m256 Y = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm256_cvtpd_ps(Yd[0])),
+                                                  _mm256_cvtpd_ps(Yd[1]), 1);
+            const __m256 Z = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm256_cvtpd_ps(Zd[0])),
+                                                  _mm256_cvtpd_ps(Zd[1]), 1);
+            const __m256 valid = pack_masks(in_range[0], in_range[1]);
+
+            const __m256 h = _mm256_sqrt_ps(_mm256_fmadd_ps(X, X, _mm256_mul_ps(Y, Y)));
+            const __m256 az = _mm256_andnot_ps(sign, Z);
+            __m256 b = atan_unit8(
+                _mm256_div_ps(_mm256_min_ps(az, h), _mm256_max_ps(_mm256_max_ps(az, h), tiny)));
+            b = _mm256_blendv_ps(b, _mm256_sub_ps(half_pi, b), _mm256_cmp_ps(az, h, _CMP_GT_OQ));
+            b = _mm256_or_ps(b, _mm256_and_ps(sign, Z));
+            const __m256 u = _mm256_add_ps(_mm256_mul_ps(_mm256_sub_ps(b, tmin), itilt), half);
+            const __m256 ju = _mm256_floor_ps(u);
+            const __m256 fu = _mm256_sub_ps(u, ju);
+
+            const __m256 ax = _mm256_andnot_ps(sign, X), ay = _mm256_andnot_ps(sign, Y);
+            const __m256 pmx = _mm256_max_ps(ax, ay);
+            __m256 a = atan_unit8(_mm256_div_ps(_mm256_min_ps(ax, ay), _mm256_max_ps(pmx, tiny)));
+            a = _mm256_blendv_ps(a, _mm256_sub_ps(half_pi, a), _mm256_cmp_ps(ay, ax, _CMP_GT_OQ));
+            a = _mm256_blendv_ps(a, _mm256_sub_ps(pi, a), _mm256_cmp_ps(X, zero, _CMP_LT_OQ));
+            a = _mm256_blendv_ps(a, _mm256_sub_ps(two_pi, a), _mm256_cmp_ps(Y, zero, _CMP_LT_OQ));
+            const __m256 v = _mm256_add_ps(_mm256_mul_ps(a, ipan), half);
+            __m256 kv = _mm256_floor_ps(v);
+            const __m256 fv = _mm256_sub_ps(v, kv);
+            kv = _mm256_blendv_ps(kv, _mm256_sub_ps(kv, npan), _mm256_cmp_ps(kv, npan, _CMP_GE_OQ));
+
+            const __m256 inside = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(ju, zero, _CMP_GE_OQ),
+                                                              _mm256_cmp_ps(ju, rows, _CMP_LT_OQ)),
+                                                valid);
+            __m256 amb =
+                _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(fu, ts, _CMP_LT_OQ),
+                                          _mm256_cmp_ps(fu, _mm256_sub_ps(one, ts), _CMP_GT_OQ)),
+                             _mm256_or_ps(_mm256_cmp_ps(fv, ps, _CMP_LT_OQ),
+                                          _mm256_cmp_ps(fv, _mm256_sub_ps(one, ps), _CMP_GT_OQ)));
+            // Coordinates whose squares leave float's range, and (near-)vertical points.
+            amb = _mm256_or_ps(amb, _mm256_cmp_ps(pmx, lo_scale, _CMP_LT_OQ));
+            amb = _mm256_or_ps(amb, _mm256_cmp_ps(_mm256_max_ps(pmx, az), hi_scale, _CMP_GT_OQ));
+            __m256 cell = _mm256_blendv_ps(outside, _mm256_fmadd_ps(ju, npan, kv), inside);
+            cell = _mm256_blendv_ps(cell, ambig, _mm256_and_ps(amb, valid));
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(cells + q), _mm256_cvttps_epi32(cell));
+        }
+        if (_mm256_movemask_pd(bad) != 0) *finite = false;
+        return q;
     }
 
     // block() on four contiguous points at a time; returns how many points it handled (a
@@ -283,6 +413,8 @@ class CellIndexer {
   private:
     int n_pan_, n_tilt_;
     double inv_pan_, tilt_min_, inv_tilt_, pan_slack_, tilt_slack_;
+    double pan_slack_f_ = 0.0, tilt_slack_f_ = 0.0;
+    bool use_float_ = false;
 };
 
 inline double wrap_angle(double a) {
@@ -376,8 +508,8 @@ Bubble Bubble::from_points(const Eigen::Ref<const Points>& points, const BubbleG
                 if (r2s[q] <= std::numeric_limits<double>::max()) continue;
                 const Eigen::Index i = i0 + q;
                 std::ostringstream err;
-                err << "points must be finite; row " << i << " is (" << points(i, 0) << ", "
-                    << points(i, 1) << ", " << points(i, 2) << ")";
+                err << "points must be finite (and below 1e154 m); row " << i << " is ("
+                    << points(i, 0) << ", " << points(i, 1) << ", " << points(i, 2) << ")";
                 throw std::invalid_argument(err.str());
             }
         }

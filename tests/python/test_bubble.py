@@ -226,3 +226,26 @@ def test_resampled_is_exact_on_shared_directions_and_bilinear_between():
     assert np.all(np.isnan(wide.ranges[wide.grid.tilts < -0.6 - 1e-9]))
     with pytest.raises(TypeError, match="grid"):
         b.resampled(None)
+
+
+@pytest.mark.parametrize("n_pan, n_tilt, n", [(1_000_000, 1, 20_003), (1000, 56, 13), (360, 91, 9)])
+def test_from_points_matches_exact_rounding_on_every_kernel(n_pan, n_tilt, n):
+    # Fine grids take the double-precision kernel, small clouds the scalar tail: all must agree
+    # with rounding numpy's arctan2 to the grid.
+    g = BubbleGrid(n_pan, -0.5, 0.5, n_tilt) if n_tilt > 1 else BubbleGrid(n_pan, 0.0, 0.0, 1)
+    rng = np.random.default_rng(n)
+    pan = rng.uniform(0, 2 * np.pi, n)
+    tilt = rng.uniform(-0.5, 0.5, n) if n_tilt > 1 else rng.normal(0, 1e-7, n)
+    d = np.stack([np.cos(tilt) * np.cos(pan), np.cos(tilt) * np.sin(pan), np.sin(tilt)], 1)
+    pts = d * rng.uniform(1, 5, (n, 1))
+    x, y, z = pts.T
+    r = np.sqrt(x * x + y * y + z * z)
+    k = np.floor(np.mod(np.arctan2(y, x), 2 * np.pi) * (n_pan / (2 * np.pi)) + 0.5).astype(int)
+    step = g.tilt_step if n_tilt > 1 else g.pan_step
+    t = np.arctan2(z, np.sqrt(x * x + y * y))
+    j = np.floor((t - g.tilt_min) * (1.0 / step) + 0.5).astype(int)
+    ok = (j >= 0) & (j < n_tilt)
+    ref = np.full(g.shape, np.inf)
+    np.minimum.at(ref, (j[ok], k[ok] % n_pan), r[ok])
+    ref[np.isinf(ref)] = np.nan
+    np.testing.assert_allclose(Bubble.from_points(pts, g, 10.0).ranges, ref, rtol=1e-15, atol=0)
