@@ -197,8 +197,9 @@ def main(out_dir: Path):
         "# team_scale",
         "",
         "One eq. 4.1 decision (5 candidates) against the number of previous positions",
-        "(`PositionIndex`: grid hash + per-cell multipole expansions of the log distance; exact: ",
-        "the direct O(n) sum). Times in microseconds, same process, same data.",
+        "(`PositionIndex`: a hierarchy of grids (16 m, 4 m cells) with per-cell multipole",
+        "expansions of the log distance; exact: the direct O(n) sum). Times in microseconds, same",
+        "process, same data.",
         "",
         "| layout | n | index us | exact us | coverage strategy us | cells | |error| (log) | "
         "bound (log) | same choice |",
