@@ -8,10 +8,10 @@ which is the grid used here. The cloud: an analytic box room with a ramp, one ji
 cell, range noise, shuffled (unorganized). Ours is timed through the public Python API
 (``Bubble.from_points``, validation and conversions included); PCL is timed inside C++ around
 ``createFromPointCloud`` only (its cloud is converted to ``pcl::PointXYZ`` once, untimed), which
-favours PCL. Peak memory: extra resident memory (ru_maxrss) of a fresh process that runs each
-method: the peak resident set (VmHWM, reset through /proc/self/clear_refs after malloc_trim) above the
-resident set just before the calls, which counts the result and all temporaries; and the Python-heap peak
-(tracemalloc) of the numpy reference.
+favours PCL. Peak memory, for each method in a fresh process: the peak resident set (VmHWM,
+reset through /proc/self/clear_refs after malloc_trim) above the resident set just before the
+calls, which counts the result and all temporaries; and the Python-heap peak (tracemalloc) of
+the numpy reference.
 
 Writes ``bubble_from_points.json`` and ``bubble_from_points.md``.
 """
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -142,6 +143,16 @@ def _extra_rss_bytes(method: str) -> int:
     return int(out.strip().splitlines()[-1])
 
 
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
 def main(out_dir) -> dict:
     from bubble_explore import Bubble, _core
 
@@ -199,7 +210,12 @@ def main(out_dir) -> dict:
         },
         "timing": "fastest single call (ours of 200, numpy of 60, PCL of 60); ours through the "
         "Python API, PCL inside C++ around createFromPointCloud only",
-        "machine": {"python": sys.version.split()[0], "platform": platform.platform()},
+        "machine": {
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "cpu": _cpu_model(),
+            "cores": os.cpu_count(),
+        },
     }
     (out_dir / "bubble_from_points.json").write_text(json.dumps(result, indent=2) + "\n")
     mb = 1024 * 1024
