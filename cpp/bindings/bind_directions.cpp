@@ -13,12 +13,12 @@ namespace {
 // One row per direction, columns in the order of bubble_explore.directions.Direction (status
 // as 0 accepted, 1 narrow, 2 inaccessible): a matrix crosses the boundary far faster than dicts.
 Eigen::MatrixXd ToMatrix(const std::vector<Direction>& v) {
-    Eigen::MatrixXd out(static_cast<Eigen::Index>(v.size()), 13);
+    Eigen::MatrixXd out(static_cast<Eigen::Index>(v.size()), 14);
     for (size_t i = 0; i < v.size(); ++i) {
         const Direction& d = v[i];
         out.row(static_cast<Eigen::Index>(i)) << d.pan, d.tilt, d.pan_index, d.tilt_index,
             d.extension_cells, d.extension, d.range, d.utility, d.width, d.component, d.piece,
-            d.pieces, static_cast<int>(d.status);
+            d.pieces, static_cast<int>(d.status), d.extension_row;
     }
     return out;
 }

@@ -176,8 +176,6 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     out.explored = Mask::Zero(nt, np);
     out.blocked = Mask::Zero(nt, np);
     out.binary = Mask::Zero(nt, np);
-    // Horizontal distance of the obstacle that blocks the horizon cell, per column (flanks).
-    std::vector<double> blocker_dist(np, kNaN);
     // Per column: smallest range of an obstacle cell below the current row and its horizontal
     // distance; rows are walked upwards, row-major, for cache locality.
     std::vector<double> nearest(np, kInf), nearest_dist(np, kNaN);
@@ -196,7 +194,6 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
                 const bool b = nearest[k] < t1;
                 ex[k] = e;
                 bl[k] = b;
-                if (b && j == hr) blocker_dist[k] = nearest_dist[k];
                 bi[k] = !std::isnan(r) && !e && !b;
             }
             if (std::isfinite(r) && r < nearest[k] && (!ground_model || r * sj > floor_z)) {
@@ -245,12 +242,25 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     out.num_components = m;
 
     // Horizontal distance of whatever flanks an opening in column k on the horizon parallel.
-    auto flank_dist = [&](int k) {
-        const double ch = std::cos(tilts[hr]);
-        const double r = ranges(hr, k);
-        if (out.explored(hr, k)) return r * ch;
-        if (out.blocked(hr, k) && std::isfinite(blocker_dist[k])) return blocker_dist[k];
-        return out.tau1[hr] * ch;
+    auto obstacle = [&](int j, double r) {
+        return std::isfinite(r) && (!ground_model || r * std::sin(tilts[j]) > floor_z);
+    };
+    auto flank_dist = [&](int row, int k) {
+        const double ch = std::cos(tilts[row]);
+        const double r = ranges(row, k);
+        if (out.explored(row, k)) return r * ch;
+        if (out.blocked(row, k)) {  // the nearest obstacle below
+            double best = kInf, dist = kNaN;
+            for (int j = 0; j < row; ++j) {
+                const double rj = ranges(j, k);
+                if (obstacle(j, rj) && rj < best) {
+                    best = rj;
+                    dist = rj * std::cos(tilts[j]);
+                }
+            }
+            if (std::isfinite(dist)) return dist;
+        }
+        return out.tau1[row] * ch;
     };
 
     // Direction u(A), rho(b*) and phi for a set of cells. The circular mean is taken relative to
@@ -261,7 +271,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         cos_pan[k] = std::cos(k * pan_step);
         sin_pan[k] = std::sin(k * pan_step);
     }
-    auto describe = [&](const std::vector<int>& idx, int label, int ref) {
+    auto describe = [&](const std::vector<int>& idx, int label, int ref, int row) {
         Direction d;
         double sc = 0.0, ss = 0.0, st = 0.0, sr = 0.0;
         int nr = 0;
@@ -272,7 +282,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
             sc += cos_pan[rel];
             ss += sin_pan[rel];
             st += tilts[j];
-            if (j == hr) ++d.extension_cells;
+            if (j == row) ++d.extension_cells;
             const double r = ranges(j, k);
             if (!std::isnan(r)) {
                 sr += value(r);
@@ -293,24 +303,23 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         d.extension = d.extension_cells * pan_step;
         d.utility = d.extension * d.range;  // (3.3)
         d.component = label;
+        d.extension_row = row;
         return d;
     };
 
     std::vector<int> horizon_cols;
     for (int c = 1; c <= m; ++c) {
         const auto& idx = cells[c - 1];
+        // nu is measured on the horizon parallel, or on the component's highest parallel when
+        // it does not reach the horizon (an opening seen only low down, e.g. through a door).
+        int row = hr;
+        bool on_horizon = false;
+        for (int i : idx) on_horizon |= i / np == hr;
+        if (!on_horizon) row = idx.back() / np;
         horizon_cols.clear();
-        if (hr >= 0) {
-            for (int i : idx)
-                if (i / np == hr) horizon_cols.push_back(i % np);
-        }
+        for (int i : idx)
+            if (i / np == row) horizon_cols.push_back(i % np);
         const int nh = static_cast<int>(horizon_cols.size());
-        if (nh == 0) {  // never reaches the horizon parallel: nu = 0 < tau_3
-            Direction d = describe(idx, c, idx.front() % np);
-            d.status = DirectionStatus::kNarrow;
-            out.narrow.push_back(d);
-            continue;
-        }
         // The arc [start, start + len) of pans the component spans on the horizon parallel.
         int start = 0, len = np;
         double width = kInf;
@@ -327,8 +336,8 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
             start = horizon_cols[(best_i + 1) % nh];
             len = ((horizon_cols[best_i] - start) % np + np) % np + 1;
             if (len < np) {
-                const double dl = flank_dist((start - 1 + np) % np);
-                const double dr = flank_dist((start + len) % np);
+                const double dl = flank_dist(row, (start - 1 + np) % np);
+                const double dr = flank_dist(row, (start + len) % np);
                 const double delta = (len + 1) * pan_step;
                 width = delta >= M_PI
                             ? dl + dr
@@ -341,7 +350,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
             // world).
             double best = kInf;
             for (int k = 0; k < np; ++k) {
-                const double v = value(ranges(hr, k));
+                const double v = value(ranges(row, k));
                 if (v < best) {
                     best = v;
                     start = (k + 1) % np;
@@ -350,7 +359,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         }
         const double nu = nh * pan_step;
         if (width < params.robot_width) {  // tau_3: too narrow to pass
-            Direction d = describe(idx, c, start);
+            Direction d = describe(idx, c, start, row);
             d.width = width;
             d.status = DirectionStatus::kNarrow;
             out.narrow.push_back(d);
@@ -376,7 +385,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         }
         for (int p = 0; p < pieces; ++p) {
             if (parts[p].empty()) continue;
-            Direction d = describe(parts[p], c, start);
+            Direction d = describe(parts[p], c, start, row);
             d.width = width;
             d.piece = p;
             d.pieces = pieces;

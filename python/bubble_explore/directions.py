@@ -110,6 +110,7 @@ class Direction(NamedTuple):
     piece: int
     pieces: int
     status: str  # "accepted", "narrow" or "inaccessible"
+    extension_row: int  # parallel nu was measured on (the horizon's, or A's highest)
 
 
 @dataclass
@@ -212,6 +213,7 @@ def _directions(m: np.ndarray) -> list:
         for i in _INT_FIELDS:
             row[i] = int(row[i])
         row[12] = _STATUS[int(row[12])]
+        row[13] = int(row[13])
         out.append(Direction(*row))
     return out
 
@@ -355,24 +357,20 @@ def find_numpy(
     remap[order] = np.arange(1, order.size + 1)
     labels = remap[merged].astype(np.int32)
 
-    # Opening flanks on the horizon parallel.
-    ch = math.cos(tilts[hr]) if hr >= 0 else 1.0
-    if hr >= 0:
-        below_arg = np.where(obstacle, r, np.inf)[:hr]
-        if hr > 0:
-            jmin = np.argmin(below_arg, axis=0)
-            blocker = r[jmin, np.arange(n_pan)] * np.cos(tilts[jmin])
-        else:
-            blocker = np.full(n_pan, np.nan)
+    obs_r_all = np.where(obstacle, r, np.inf)
 
-    def flank(k):
-        if explored[hr, k]:
-            return r[hr, k] * ch
-        if blocked[hr, k] and np.isfinite(blocker[k]):
-            return blocker[k]
-        return tau1[hr] * ch
+    def flank(row, k):
+        ch = math.cos(tilts[row])
+        if explored[row, k]:
+            return r[row, k] * ch
+        if blocked[row, k] and row > 0:
+            col = obs_r_all[:row, k]
+            jm = int(np.argmin(col))
+            if np.isfinite(col[jm]):
+                return r[jm, k] * math.cos(tilts[jm])
+        return tau1[row] * ch
 
-    def describe(jj, kk, label, ref):
+    def describe(jj, kk, label, ref, row):
         rel = ((kk - ref) % n_pan) * step
         mrel = math.atan2(np.sin(rel).sum(), np.cos(rel).sum())
         pan_index = int((ref + math.floor(mrel / step + 0.5 + 1e-9)) % n_pan)
@@ -382,7 +380,7 @@ def find_numpy(
             ti = 0
         else:
             ti = int(np.clip(round((tilt - g.tilt_min) / g.tilt_step), 0, nt - 1))
-        ext = int((jj == hr).sum())
+        ext = int((jj == row).sum())
         rs = r[ti, pan_index]
         if np.isnan(rs):
             vals = v[jj, kk][valid[jj, kk]]
@@ -392,7 +390,7 @@ def find_numpy(
         return dict(
             pan=pan, tilt=tilt, pan_index=pan_index, tilt_index=ti, extension_cells=ext,
             extension=ext * step, range=rho, utility=ext * step * rho, width=0.0,
-            component=label, piece=0, pieces=1,
+            component=label, piece=0, pieces=1, extension_row=int(row),
         )  # fmt: skip
 
     dirs, narrow, inacc = [], [], []
@@ -403,12 +401,8 @@ def find_numpy(
     for c in range(1, order.size + 1):
         sel = sort[bounds[c - 1] : bounds[c]]
         jj, kk = jj_all[sel], kk_all[sel]
-        cols = np.sort(kk[jj == hr]) if hr >= 0 else np.array([], dtype=int)
-        if cols.size == 0:
-            d = describe(jj, kk, c, kk[0])
-            d["status"] = 1
-            narrow.append(d)
-            continue
+        row = hr if (jj == hr).any() else int(jj.max())
+        cols = np.sort(kk[jj == row])
         start, length, width = 0, n_pan, math.inf
         if cols.size < n_pan:
             gaps = np.diff(np.append(cols, cols[0] + n_pan))
@@ -416,7 +410,7 @@ def find_numpy(
             start = int(cols[(bi + 1) % cols.size])
             length = (int(cols[bi]) - start) % n_pan + 1
             if length < n_pan:
-                dl, dr = flank((start - 1) % n_pan), flank((start + length) % n_pan)
+                dl, dr = flank(row, (start - 1) % n_pan), flank(row, (start + length) % n_pan)
                 delta = (length + 1) * step
                 width = (
                     dl + dr
@@ -424,10 +418,10 @@ def find_numpy(
                     else math.sqrt(max(0.0, dl * dl + dr * dr - 2 * dl * dr * math.cos(delta)))
                 )
         if length == n_pan:
-            start = (int(np.nanargmin(v[hr])) + 1) % n_pan
+            start = (int(np.nanargmin(v[row])) + 1) % n_pan
         nu = cols.size * step
         if width < params.robot_width:
-            d = describe(jj, kk, c, start)
+            d = describe(jj, kk, c, start, row)
             d["width"], d["status"] = width, 1
             narrow.append(d)
             continue
@@ -445,7 +439,7 @@ def find_numpy(
             m = part == p
             if not m.any():
                 continue
-            d = describe(jj[m], kk[m], c, start)
+            d = describe(jj[m], kk[m], c, start, row)
             d.update(width=width, piece=p, pieces=pieces)
             if trav is not None and trav[d["pan_index"]] == 0:
                 d["status"] = 2

@@ -62,7 +62,8 @@ struct Direction {
     double tilt = 0.0;  // u(A) tilt component: mean tilt of the cells
     int pan_index = 0;  // nearest grid cell of u(A)
     int tilt_index = 0;
-    int extension_cells = 0;  // nu(A): cells of A on the horizon parallel
+    int extension_cells = 0;  // nu(A): cells of A on the parallel extension_row
+    int extension_row = 0;    // horizon_row, or A's highest parallel if A does not reach it
     double extension = 0.0;   // nu(A) in rad (cells * pan step)
     double range = 0.0;       // rho(b*) (m); +inf cells count as open_range
     double utility = 0.0;     // phi(A) = nu(A) rho(b*) (3.3), nu in rad
@@ -83,7 +84,9 @@ struct DirectionsResult {
     Mask binary;           // kappa (3.1): 1 = unexplored and accessible
     Labels labels;         // components, merged across the pan seam; 0 = background
     int num_components = 0;
-    int horizon_row = -1;  // the parallel nu is measured on (f2 = 0 or highest usable)
+    // The parallel nu is measured on (f2 = 0, or the highest usable one); a component that does
+    // not reach it is measured on its own highest parallel.
+    int horizon_row = -1;
     double open_range = 0.0;
     double sensor_height = 0.0;           // NaN when the rule had no ground model
     std::vector<Direction> directions;    // accepted, by utility descending
