@@ -78,3 +78,25 @@ def test_bad_dataset_folder(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="CPET3DM"):
         resolve_world(tmp_path / "empty", ExploreConfig())
+
+
+def test_resume_on_the_simulator_repeats_the_uninterrupted_run(tmp_path):
+    from bubble_explore.explorer import Explorer, default_directions, default_pose_corrector, run
+
+    w = sim.office()
+    cfg = _office_cfg()
+
+    def fresh():
+        st = w.starts[0]
+        ex = Explorer(cfg, st, directions=default_directions(cfg),
+                      corrector=default_pose_corrector())  # fmt: skip
+        return ex, SimBackend(w, st, cfg, 3)
+
+    ref, be = fresh()
+    run(ref, be, seed=3)
+    ex, be = fresh()
+    run(ex, be, seed=3, out=tmp_path, stop_after=2)
+    ex2, be2 = fresh()
+    run(ex2, be2, seed=3, out=tmp_path, resume=True)
+    assert ex2.moves == ref.moves and ex2.map.same_as(ref.map)
+    assert [e["true_pose"] for e in ex2.log] == [e["true_pose"] for e in ref.log]
