@@ -1,5 +1,7 @@
-// Bubble surfaces (thesis Appendix A, eq. A.1): construction from points, back-projection and
-// rotation about the vertical axis.
+// Bubble surfaces (thesis Appendix A, eq. A.1): construction from points in O(N) (each point's
+// cell by direct index computation: vectorized arctangents, with an exact std::atan2 fallback
+// for the points within their error of a cell boundary), back-projection, rotation about the
+// vertical axis, resampling and the bump deformation.
 #include "bubble/bubble.hpp"
 
 #include <algorithm>
