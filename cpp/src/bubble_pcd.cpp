@@ -165,9 +165,10 @@ Bubble load_pcd(const std::string& path, const BubbleGrid& grid, double max_rang
     const Eigen::Vector3f fwd = orientation * Eigen::Vector3f::UnitX();
     const Pose2 pose{origin.x(), origin.y(), std::atan2(fwd.y(), fwd.x())};
 
-    if (frange != nullptr && cloud.height > 1) {
-        if (static_cast<int>(cloud.width) != grid.n_pan() ||
-            static_cast<int>(cloud.height) != grid.n_tilt()) {
+    const bool same_size = static_cast<int>(cloud.width) == grid.n_pan() &&
+                           static_cast<int>(cloud.height) == grid.n_tilt();
+    if (frange != nullptr && (cloud.height > 1 || same_size)) {
+        if (!same_size) {
             std::ostringstream err;
             err << "grid: PCD bubble is " << cloud.height << " x " << cloud.width
                 << " (n_tilt x n_pan), grid is " << grid.n_tilt() << " x " << grid.n_pan();

@@ -102,3 +102,13 @@ def test_pcd_rejects_mismatch_and_bad_names(bubble, tmp_path):
         Bubble.load_pcd(path, None)
     with pytest.raises(ValueError, match="channel"):
         bubble.with_channel("two words", np.zeros(bubble.grid.shape)).save_pcd(tmp_path / "x.pcd")
+
+
+def test_pcd_round_trip_of_a_single_parallel(tmp_path):
+    g = BubbleGrid(240, 0.0, 0.0, 1)  # a 2D scan: the PCD is one row high
+    r = np.random.default_rng(3).uniform(0.2, 5.6, g.shape)
+    r[0, 7] = np.inf
+    r[0, 9] = np.nan
+    b = Bubble.from_ranges(r, g)
+    b.save_pcd(tmp_path / "scan.pcd")
+    assert_same(Bubble.load_pcd(tmp_path / "scan.pcd", g), b)
