@@ -173,8 +173,8 @@ class Bubble:
     def __init__(self, _core_bubble, _grid: BubbleGrid | None = None):
         if not isinstance(_core_bubble, _core._Bubble):
             raise TypeError(
-                "Bubble() is built with Bubble.from_points, from_ranges, from_fourier, sphere "
-                "or load"
+                "Bubble() is built with Bubble.from_points, from_ranges, from_fourier, sphere, "
+                "empty, load or load_pcd"
             )
         self._b = _core_bubble
         self._grid = _grid if _grid is not None else BubbleGrid._wrap(_core_bubble.grid)
@@ -202,6 +202,12 @@ class Bubble:
         for name, values in (channels or {}).items():
             b._set_channel(name, values)
         return b
+
+    @classmethod
+    def empty(cls, grid: BubbleGrid) -> Bubble:
+        """A bubble with every cell unknown (NaN)."""
+        grid = _check_grid(grid)
+        return cls.from_ranges(np.full(grid.shape, np.nan), grid)
 
     @classmethod
     def sphere(cls, grid: BubbleGrid, rho0: float) -> Bubble:

@@ -131,6 +131,13 @@ def test_fractional_rotation_interpolates_a_smooth_surface():
     np.testing.assert_allclose(b.rotated(0.1).rotated(0.0234).ranges, rot.ranges, atol=1e-4)
 
 
+def test_empty_and_direct_construction():
+    g = BubbleGrid(8, -0.2, 0.2, 3)
+    assert np.all(np.isnan(Bubble.empty(g).ranges))
+    with pytest.raises(TypeError, match="from_points"):
+        Bubble(g)
+
+
 def test_ranges_are_read_only():
     g = BubbleGrid(8, -0.2, 0.2, 3)
     b = Bubble.from_ranges(np.ones(g.shape), g)
