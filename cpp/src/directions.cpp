@@ -178,11 +178,15 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     out.binary = Mask::Zero(nt, np);
     // Per column: smallest range of an obstacle cell below the current row and its horizontal
     // distance; rows are walked upwards, row-major, for cache locality.
-    std::vector<double> nearest(np, kInf), nearest_dist(np, kNaN);
-    for (int j = 0; j < nt; ++j) {
+    // Parallels above f_H are never candidates and block nothing below: only the rows up to the
+    // last accessible one are walked and labelled.
+    int na = 0;
+    while (na < nt && tilts[na] <= params.f_h + tilt_eps) ++na;
+    std::vector<double> nearest(np, kInf);
+    for (int j = 0; j < na; ++j) {
         const double* row = ranges.row(j).data();
         const double t1 = out.tau1[j];
-        const double sj = std::sin(tilts[j]), cj = std::cos(tilts[j]);
+        const double sj = std::sin(tilts[j]);
         const bool accessible = tilts[j] <= params.f_h + tilt_eps && !std::isnan(t1);
         std::uint8_t* ex = out.explored.row(j).data();
         std::uint8_t* bl = out.blocked.row(j).data();
@@ -196,25 +200,26 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
                 bl[k] = b;
                 bi[k] = !std::isnan(r) && !e && !b;
             }
-            if (std::isfinite(r) && r < nearest[k] && (!ground_model || r * sj > floor_z)) {
+            if (std::isfinite(r) && r < nearest[k] && (!ground_model || r * sj > floor_z))
                 nearest[k] = r;
-                nearest_dist[k] = r * cj;
-            }
         }
     }
 
     // Connected components (OpenCV), then merged across the seam between pan n-1 and pan 0.
-    cv::Mat bin(nt, np, CV_8U, out.binary.data());
     cv::Mat lab;
-    const int n_raw = cv::connectedComponents(bin, lab, params.connectivity, CV_32S);
+    int n_raw = 1;
+    if (na > 0) {
+        cv::Mat bin(na, np, CV_8U, out.binary.data());
+        n_raw = cv::connectedComponents(bin, lab, params.connectivity, CV_32S);
+    }
     Dsu dsu(n_raw);
-    for (int j = 0; j < nt; ++j) {
+    for (int j = 0; j < na; ++j) {
         const int a = lab.at<int>(j, np - 1);
         if (a == 0) continue;
         for (int dj = -1; dj <= 1; ++dj) {
             if (dj != 0 && params.connectivity == 4) continue;
             const int jj = j + dj;
-            if (jj < 0 || jj >= nt) continue;
+            if (jj < 0 || jj >= na) continue;
             const int b = lab.at<int>(jj, 0);
             if (b != 0) dsu.Unite(a, b);
         }
@@ -225,7 +230,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     int m = 0;
     out.labels = Labels::Zero(nt, np);
     std::vector<std::vector<int>> cells;  // cell indices j * np + k per component (0-based)
-    for (int j = 0; j < nt; ++j) {
+    for (int j = 0; j < na; ++j) {
         const int* row = lab.ptr<int>(j);
         for (int k = 0; k < np; ++k) {
             if (row[k] == 0) continue;
@@ -266,10 +271,17 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     // Direction u(A), rho(b*) and phi for a set of cells. The circular mean is taken relative to
     // a reference pan column `ref` that rotates with the world, so that rotating the bubble by k
     // pan steps rotates u(A) by exactly k steps (ties at half a step round up).
+    // cos / sin of k pan steps by the angle-addition recurrence, re-anchored every 32 steps.
     std::vector<double> cos_pan(np), sin_pan(np);
+    const double cs = std::cos(pan_step), sn = std::sin(pan_step);
     for (int k = 0; k < np; ++k) {
-        cos_pan[k] = std::cos(k * pan_step);
-        sin_pan[k] = std::sin(k * pan_step);
+        if (k % 32 == 0) {
+            cos_pan[k] = std::cos(k * pan_step);
+            sin_pan[k] = std::sin(k * pan_step);
+        } else {
+            cos_pan[k] = cos_pan[k - 1] * cs - sin_pan[k - 1] * sn;
+            sin_pan[k] = sin_pan[k - 1] * cs + cos_pan[k - 1] * sn;
+        }
     }
     auto describe = [&](const std::vector<int>& idx, int label, int ref, int row) {
         Direction d;
