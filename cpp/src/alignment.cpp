@@ -332,6 +332,8 @@ TranslationResult TranslationOffset(const BubbleGrid& grid, const SurfaceRef& be
         throw std::invalid_argument("TranslationOffset: params.motion_pan must be finite");
     std::vector<double> est;
     const double eps = 1e-9;
+    // At least the pan column nearest the direction of motion.
+    const double window = std::max(params.pan_window, 0.5 * grid.pan_step());
     // Ahead (sign +1) and, if asked, behind (sign -1, where ranges grow by the same amount).
     for (int way = 0; way < (params.both_ways ? 2 : 1); ++way) {
         const double sign = way == 0 ? 1.0 : -1.0;
@@ -341,7 +343,7 @@ TranslationResult TranslationOffset(const BubbleGrid& grid, const SurfaceRef& be
             if (std::abs(t) > params.tilt_window + eps) continue;
             for (int k = 0; k < grid.n_pan(); ++k) {
                 const double dp = WrapPi(grid.pan(k) - centre);
-                if (std::abs(dp) > params.pan_window + eps) continue;
+                if (std::abs(dp) > window + eps) continue;
                 const double r1 = before(j, k), r2 = after(j, k);
                 if (!std::isfinite(r1) || !std::isfinite(r2)) continue;
                 // (3.11) delta c' = rho(b, t) - rho(b', t + dt), horizontal, along the motion.
@@ -428,7 +430,7 @@ AlignResult Align(const BubbleGrid& grid, const SurfaceRef& reference, const Sur
     if (params.prealign && params.max_heading_correction > 0.0) {
         // Heading first (3.8): slip turns the robot on long steps more than encoders tell.
         HeadingParams hp;
-        hp.refine_iterations = 4;
+        hp.refine = false;  // a whole pan step is close enough to start from
         const HeadingResult h = HeadingOffset(grid, reference, current, hp);
         if (std::abs(WrapPi(h.dalpha - initial.alpha)) < params.max_heading_correction)
             x[2] = h.dalpha;
@@ -448,8 +450,12 @@ AlignResult Align(const BubbleGrid& grid, const SurfaceRef& reference, const Sur
         }
     }
     // Gauss-Newton from x0; fills `res` (all but the motion) and returns the final state.
+    // A start from the range difference is close: it begins with the final gate; a start from
+    // odometry begins with a gate that covers its error.
     auto run = [&](Eigen::Vector3d x, AlignResult& res) {
-        double gate = std::max(params.max_correspondence, params.initial_gate_fraction * travel);
+        double gate = res.prealigned ? params.max_correspondence
+                                     : std::max(params.max_correspondence,
+                                                params.initial_gate_fraction * travel);
         // Kernel scale: starts wide enough for the initial error and shrinks with the gate.
         double scale = std::max(params.huber, 0.25 * gate);
         for (int it = 0; it < params.max_iterations; ++it) {
@@ -509,16 +515,26 @@ AlignResult Align(const BubbleGrid& grid, const SurfaceRef& reference, const Sur
         }
         return x;
     };
+    // First from odometry (with the corrected heading); if that run does not settle (not
+    // converged, few correspondences or a residual well above the kernel), also from the range
+    // difference start, and keep the run with the lower residual among those that kept at
+    // least half the other's correspondences.
+    const Eigen::Vector3d x_odom(initial.x, initial.y, x[2]);
+    const Eigen::Vector3d x_range = x;
+    const bool have_range = out.prealigned;
     AlignResult first = out;
-    Eigen::Vector3d best = run(x, first);
-    // A start from the range difference that lost most correspondences on the way is retried
-    // from odometry (with the corrected heading); the run keeping more correspondences wins.
+    first.prealigned = false;
+    Eigen::Vector3d best = run(x_odom, first);
     const int enough = static_cast<int>(0.3 * static_cast<double>(cp.size()));
-    if (out.prealigned && (!first.converged || first.correspondences < enough)) {
+    const bool settled =
+        first.converged && first.correspondences >= enough && first.rmse < 2.0 * params.huber;
+    if (have_range && !settled) {
         AlignResult second = out;
-        second.prealigned = false;
-        const Eigen::Vector3d y = run(Eigen::Vector3d(initial.x, initial.y, x[2]), second);
-        if (second.correspondences > first.correspondences) {
+        second.prealigned = true;
+        const Eigen::Vector3d y = run(x_range, second);
+        const bool comparable = 2 * second.correspondences >= first.correspondences;
+        if (comparable &&
+            (second.rmse < first.rmse || 2 * first.correspondences < second.correspondences)) {
             first = second;
             best = y;
         }

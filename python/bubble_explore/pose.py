@@ -66,7 +66,7 @@ class AlignParams:
     max_correspondence: float = 0.3
     initial_gate_fraction: float = 0.25
     huber: float = 0.05
-    stride: int = 2
+    stride: int = 3
     normal_span: int = 2
     max_normal_z: float = 0.7
     max_normal_angle: float = math.radians(30.0)
@@ -160,7 +160,7 @@ def heading_offset(
 
 def translation_offset(
     before, after, *, grid=None, motion_pan: float = 0.0,
-    pan_window: float = math.radians(1.0), tilt_window: float = math.radians(3.0),
+    pan_window: float = 0.0, tilt_window: float = math.radians(3.0),
     both_ways: bool = True,
 ) -> TranslationOffset:  # fmt: skip
     """Distance moved along ``motion_pan`` between two bubbles with the same heading

@@ -94,7 +94,7 @@ TEST(Translation, RangeAheadGivesTheDistance) {
     for (double d : {0.3, 1.0, 2.5}) {
         const Surface after = Render(g, {-1.0 + d * std::cos(0.05), d * std::sin(0.05), 0.05});
         const TranslationResult t = TranslationOffset(g, before, after);
-        EXPECT_GT(t.used, 10);
+        EXPECT_GE(t.used, 4);  // the column ahead and the one behind, tilts within 3 deg
         EXPECT_NEAR(t.distance, d, 2e-3);
     }
 }

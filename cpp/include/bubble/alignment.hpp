@@ -47,9 +47,10 @@ HeadingResult HeadingOffset(const BubbleGrid& grid, const SurfaceRef& expected,
 
 struct TranslationParams {
     double motion_pan = 0.0;  // pan of the direction of motion in the bubble (rad)
-    // Half width of the window in pan (rad): narrow, since surfaces parallel to the motion (side
-    // walls) show no range change and must not outvote the surface ahead.
-    double pan_window = 1.0 * M_PI / 180.0;
+    // Half width of the window in pan (rad); at least the column nearest motion_pan, which is
+    // the one exact for any vertical surface (the rays before and after share their horizontal
+    // line). Off-axis columns are exact only for surfaces normal to the motion.
+    double pan_window = 0.0;
     double tilt_window = 3.0 * M_PI / 180.0;  // half width of the window in tilt about f2 = 0
     // Also use the window behind (motion_pan + pi), where ranges grow by the distance moved.
     bool both_ways = true;
@@ -95,7 +96,7 @@ struct AlignParams {
     bool prealign = true;
     double max_heading_correction = 0.35;
     // Use every stride-th cell of the current bubble in pan and tilt.
-    int stride = 2;
+    int stride = 3;
     // Stop when the update is below these (m, rad).
     double translation_tolerance = 1e-4;
     double rotation_tolerance = 1e-5;
@@ -107,7 +108,7 @@ struct AlignResult {
     int correspondences = 0;
     double rmse = 0.0;  // point-to-plane residual RMS at the end (m)
     bool converged = false;
-    bool prealigned = false;  // the start came from TranslationOffset
+    bool prealigned = false;  // the kept run started from TranslationOffset
 };
 
 // Planar (x, y, yaw) alignment of `current` onto `reference`, both taken by a sensor at the same

@@ -13,7 +13,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from bubble_explore.cli import app
+from bubble_explore.cli import app, reproduce_app
 
 
 def _parse_pose(text: str):
@@ -151,3 +151,113 @@ def directions_cmd(
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
     typer.echo(f"{len(res.directions)} direction(s), {len(res.inaccessible)} inaccessible, "
                f"{len(res.narrow)} narrow; figure {out}")  # fmt: skip
+
+
+def _leg_plan(start, legs):
+    """Planned poses after each (turn, distance) leg from ``start``."""
+    poses = [np.array(start, dtype=float)]
+    for turn, dist in legs:
+        x, y, a = poses[-1]
+        a = math.remainder(a + turn, 2 * math.pi)
+        poses.append(np.array([x + dist * math.cos(a), y + dist * math.sin(a), a]))
+    return poses
+
+
+def run_pose_correction(world, laser, start, legs, encoder_noise, slip, seed, correct):
+    """Drive the planned legs; with ``correct`` the pose estimate comes from the bubbles (heading
+    by circular correlation after each turn, ``pose.align`` after each drive) and each command
+    aims at the next planned pose from that estimate; without, from odometry. Returns (planned,
+    true, estimated) arrays (n, 3)."""
+    from bubble_explore import pose as P
+    from bubble_explore import sim
+
+    planned = _leg_plan(start, legs)
+    robot = sim.Robot(world, start, slip=slip, encoder_noise=encoder_noise, seed=seed)
+    est = np.array(start, dtype=float)
+    true_path, est_path = [robot.true_pose], [est.copy()]
+    bubble = laser.scan(world, robot.true_pose)
+    for target in planned[1:]:
+        # Turn towards the next planned pose, then drive to it, from the current estimate.
+        dx, dy = target[0] - est[0], target[1] - est[1]
+        heading = math.atan2(dy, dx)
+        turn = math.remainder(heading - est[2], 2 * math.pi)
+        o0 = robot.odometry
+        robot.rotate(turn)
+        o1 = robot.odometry
+        turned = laser.scan(world, robot.true_pose)
+        odo_turn = math.remainder(o1[2] - o0[2], 2 * math.pi)
+        if correct:
+            h = P.heading_offset(bubble.rotated(odo_turn), turned)
+            est[2] = math.remainder(est[2] + odo_turn + h.dalpha, 2 * math.pi)
+        else:
+            est[2] = math.remainder(est[2] + odo_turn, 2 * math.pi)
+        dist = math.hypot(target[0] - est[0], target[1] - est[1])
+        o1 = robot.odometry
+        robot.translate(dist)
+        o2 = robot.odometry
+        after = laser.scan(world, robot.true_pose)
+        c, s = math.cos(o1[2]), math.sin(o1[2])
+        d = o2[:2] - o1[:2]
+        odo = (
+            c * d[0] + s * d[1],
+            -s * d[0] + c * d[1],
+            math.remainder(o2[2] - o1[2], 2 * math.pi),
+        )
+        motion = P.align(turned, after, odo).motion if correct else odo
+        est = np.array(P.compose(est, motion))
+        bubble = after
+        true_path.append(robot.true_pose)
+        est_path.append(est.copy())
+    return np.array(planned), np.array(true_path), np.array(est_path)
+
+
+@reproduce_app.command("figure-3.5")
+def figure_3_5(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("reproduce_out"),
+    seed: int = typer.Option(0),
+    slip: float = typer.Option(0.1, min=0.0, max=0.9),
+):
+    """Thesis Figure 3.5: planned vs noisy vs corrected trajectories for 10 % and 20 % encoder
+    noise in the office world (1000 x 56 bubbles, 1 cm range noise)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bubble_explore import BubbleGrid, sim
+
+    out.mkdir(parents=True, exist_ok=True)
+    world = sim.office(seed=1)
+    grid = BubbleGrid(1000, math.radians(-30), math.radians(25), 56)
+    laser = sim.Laser3D(grid, max_range=30.0, noise_std=0.01, seed=seed)
+    start = (1.5, 0.0, 0.0)
+    legs = [(0.0, 5.0)] * 5 + [(math.pi, 5.0)] + [(0.0, 5.0)] * 4
+    summary = {}
+    fig, axes = plt.subplots(2, 2, figsize=(14, 7), sharex=True, sharey=True)
+    for row, noise in enumerate((0.1, 0.2)):
+        for col, correct in enumerate((False, True)):
+            planned, true, est = run_pose_correction(
+                world, laser, start, legs, noise, slip, seed + 10 * row, correct
+            )
+            length = float(np.sum(np.hypot(*np.diff(true[:, :2], axis=0).T)))
+            final = float(np.hypot(*(true[-1, :2] - planned[-1, :2])))
+            key = f"encoder {int(noise * 100)} %, {'corrected' if correct else 'odometry'}"
+            summary[key] = {
+                "path_length_m": length,
+                "final_error_m": final,
+                "final_error_percent_of_path": 100 * final / length,
+                "estimate_error_m": float(np.hypot(*(true[-1, :2] - est[-1, :2]))),
+            }
+            ax = axes[row, col]
+            ax.plot(planned[:, 0], planned[:, 1], "k.-", label="planned")
+            ax.plot(true[:, 0], true[:, 1], "r.-", label="actual")
+            ax.plot(est[:, 0], est[:, 1], "b.--", label="estimated")
+            ax.set_title(f"{key}: final error {final:.2f} m ({100 * final / length:.1f} %)")
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "figure_3_5.png", dpi=90)
+    plt.close(fig)
+    (out / "figure_3_5.json").write_text(json.dumps(summary, indent=2) + "\n")
+    for k, v in summary.items():
+        pct, length = v["final_error_percent_of_path"], v["path_length_m"]
+        typer.echo(f"{k}: final error {v['final_error_m']:.3f} m ({pct:.2f} % of {length:.1f} m)")
