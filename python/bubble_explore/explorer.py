@@ -685,15 +685,27 @@ def run(
     from bubble_explore.topomap import MAP_JSON
 
     out = Path(out) if out is not None else None
-    extra = {"time_s": 0.0, "path_length_m": 0.0, "failed_moves": 0}
+    extra = {"time_s": 0.0, "path_length_m": 0.0, "failed_moves": 0, "seed": seed}
+    cfg_doc = explorer.config.model_dump(mode="json")
     if resume and out is not None and (out / MAP_JSON).is_file():
         tmap, saved = TopoMap.load(out)
+        run_doc = saved.get("run", {})
+        if run_doc.get("seed", seed) != seed:
+            raise ValueError(f"resume: {out} was run with seed {run_doc['seed']}, not {seed}")
+        old = dict(run_doc.get("config", cfg_doc))
+        new = dict(cfg_doc)
+        for d in (old, new):  # the move limit may grow on resume; nothing else may change
+            d.get("explorer", {}).pop("max_moves", None)
+        if old != new:
+            raise ValueError(f"resume: {out} was run with another config (see its map.json)")
         explorer.load_state(saved["explorer"], tmap)
         backend.set_state(saved["backend"])
         extra.update(saved["run"])
+        extra["config"] = cfg_doc
         backend.reseed(seed, explorer.moves, 1)
         explorer._last_obs = backend.sense()  # the same bubble as before the interruption
     else:
+        extra["config"] = cfg_doc
         backend.reseed(seed, 0, 1)
         explorer.start(backend.sense())
         _save(explorer, backend, out, extra)
@@ -1020,10 +1032,18 @@ class SimBackend:
         self.sensor.rng = np.random.default_rng([seed, move, phase, 1])
 
     def get_state(self):
-        return {"true_pose": [float(v) for v in self.robot.true_pose]}
+        return {
+            "true_pose": [float(v) for v in self.robot.true_pose],
+            "odometry": [float(v) for v in self.robot.odometry],
+        }
 
     def set_state(self, st):
         self.robot = self._robot(st["true_pose"])
+        # restore both exactly (the constructor re-wraps the heading and resets odometry), so
+        # a resumed run repeats an uninterrupted one bit for bit
+        self.robot._true[:] = st["true_pose"]
+        if "odometry" in st:
+            self.robot._odom[:] = st["odometry"]
 
     def sense(self) -> Observation:
         from bubble_explore.bubble import Bubble

@@ -95,3 +95,17 @@ def test_stop_and_resume_in_process_repeats_the_run(tmp_path):
         ex2, be2 = _setup()
         run(ex2, be2, seed=3, out=out, resume=True)
         assert ex2.map.same_as(ref_ex.map) and ex2.log == ref_ex.log
+
+
+def test_resume_refuses_another_seed_or_config(tmp_path):
+    import pytest
+
+    ex, be = _setup()
+    run(ex, be, seed=3, out=tmp_path, stop_after=2)
+    ex2, be2 = _setup()
+    with pytest.raises(ValueError, match="seed"):
+        run(ex2, be2, seed=4, out=tmp_path, resume=True)
+    ex3, be3 = _setup()
+    ex3.config.explorer.step_m = 7.0
+    with pytest.raises(ValueError, match="config"):
+        run(ex3, be3, seed=3, out=tmp_path, resume=True)
