@@ -8,13 +8,8 @@ from bubble_explore.team import Faults
 STARTS = [(-18.0, -18.0, 0.0), (18.0, -15.0, 1.57), (0.0, 18.0, -1.57)]
 
 
-def test_explore_with_robots_hands_over_to_the_team():
-    res = explore("webots_outdoor", starts=STARTS, robots=3, seed=0)
-    assert len(res.paths) == 3 and res.metrics["robots"] == 3
-
-
-def test_real_team_runs_repeat_bit_for_bit():
-    a = team.explore("webots_outdoor", starts=STARTS, robots=3, seed=0)
+def test_explore_with_robots_hands_over_to_the_team_and_repeats_bit_for_bit():
+    a = explore("webots_outdoor", starts=STARTS, robots=3, seed=0)
     b = team.explore("webots_outdoor", starts=STARTS, seed=0, faults=Faults())
     assert len(a.paths) == 3
     for pa, pb in zip(a.paths, b.paths):

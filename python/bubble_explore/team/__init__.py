@@ -1,10 +1,14 @@
 """Multi-robot exploration (thesis chapter 4).
 
 - ``utility``: eq. 4.1 in the log domain and the spatial index of previous positions;
-- ``strategies``: ``independent``, ``thesis`` (eq. 4.1), ``coverage`` (ours);
-- ``simulation``: event-driven team runs with message loss, delay and robot deaths;
+- ``strategies``: ``independent``, ``thesis`` (eq. 4.1), ``thesis-literal``, ``thesis-prune``,
+  ``coverage`` (ours);
+- ``simulation``: event-driven team runs with message loss, delay, robot deaths and hand-over;
 - ``mapping``: the merged team map and the team's metrics;
-- ``explore_team``: one call from world and starts to paths, merged map and metrics.
+- ``explore_team``: the planar stand-in robots (``robot``, ``field``): fast, for the chapter 4
+  experiments (``experiments``) and the benchmark;
+- ``explore``: the single-robot ``Explorer`` on the full simulator, one per robot, in the same
+  event-driven team run (``real``); ``bubble_explore.explore(..., robots=N)`` is meant to call it.
 """
 
 from bubble_explore.team.api import TeamResult, explore_team, resolve_world

@@ -13,8 +13,9 @@ candidate for now (the robot may come back to it later, when the knowledge has c
 - ``coverage`` (ours): penalize the places the others have covered rather than their positions.
   A candidate whose potential place is already covered by the team's places (disks of the coverage
   radius around every position heard of) is pruned; a candidate heading where another robot has
-  claimed to be going is ranked after every unclaimed one; and robots close to each other are
-  pushed apart by the bearing to the other robot (or to its claimed target).
+  claimed to be going is ranked after every unclaimed one; a candidate nearer another robot (or
+  its claimed target) than to this one is that robot's region and ranked after this robot's own;
+  and robots close to each other are pushed apart by the bearing to the other robot.
 """
 
 from __future__ import annotations
