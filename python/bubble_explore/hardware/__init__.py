@@ -3,6 +3,8 @@
 - :mod:`.jaguar` — Dr Robot Jaguar motion board (binary UDP V2 protocol, ASCII ``MMW`` board).
 - :mod:`.hokuyo` — Hokuyo SCIP 2.0 laser over TCP.
 - :mod:`.emulator` — both devices over one simulated robot, on 127.0.0.1, with fault injection.
+- :mod:`.motion` — an explorer backend that drives moves on odometry and senses by turning.
+- :mod:`.replay` — re-run a recorded explorer's decisions from a ROS bag.
 """
 
 from bubble_explore.hardware.hokuyo import (  # noqa: F401
@@ -16,6 +18,7 @@ from bubble_explore.hardware.jaguar import (  # noqa: F401
     FrameError,
     JaguarClient,
     JaguarParams,
+    MmwClient,
     PacketStream,
     TrackOdometry,
     crc8_maxim,

@@ -153,7 +153,7 @@ class EmulatedRobot:
         world,
         pose=None,
         params: jg.JaguarParams | None = None,
-        radius: float = 0.35,
+        radius: float = 0.26,  # half the Jaguar's 0.52 m width (as bubble_explore.config)
         encoder_noise: float = 0.0,
         seed: int = 0,
         laser_offset=(0.0, 0.0, 0.4),

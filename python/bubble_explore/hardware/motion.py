@@ -92,8 +92,8 @@ class TurnScanBackend:
         max_angular: float = 0.4,
         sensor_height: float = 0.4,
         max_range: float = 5.6,
-        robot_width: float = 0.7,
-        stop_distance: float = 0.35,
+        robot_width: float = 0.52,
+        stop_distance: float | None = None,
         angle_tolerance: float = 0.015,
         distance_tolerance: float = 0.02,
         rate: float = 50.0,
@@ -108,7 +108,9 @@ class TurnScanBackend:
         self.max_linear, self.max_angular = float(max_linear), float(max_angular)
         self.sensor_height, self.max_range = float(sensor_height), float(max_range)
         self.robot_width = float(robot_width)
-        self.stop_distance = float(stop_distance)
+        self.stop_distance = (
+            0.5 * self.robot_width + 0.02 if stop_distance is None else float(stop_distance)
+        )
         self.angle_tolerance, self.distance_tolerance = angle_tolerance, distance_tolerance
         self.period = 1.0 / rate
         self.angular_decel, self.linear_decel = float(angular_decel), float(linear_decel)
@@ -213,7 +215,9 @@ class TurnScanBackend:
         r = s.ranges
         ok = np.isfinite(r)
         x, y = r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])
-        ahead = (x > 0) & (np.abs(y) < 0.5 * self.robot_width) & (x < self.stop_distance)
+        # The base as a disc of half its width (as the simulator's robot): a return in the front
+        # half within stop_distance of the laser stops the move.
+        ahead = (x > 0) & (np.hypot(x, y) < self.stop_distance)
         return bool(ahead.any())
 
     def translate(self, distance: float) -> tuple[bool, float, str]:
