@@ -508,14 +508,19 @@ class Explorer:
                 self.map.place(i).candidates[k].status = Status.PRUNED
 
     def _seen_area(self):
-        """Union of the places' ground rings (map frame), cached by node count."""
-        n = len(self.map)
-        if getattr(self, "_seen_n", -1) != n:
-            from shapely.ops import unary_union
+        """Union of the places' ground rings (map frame), grown place by place."""
+        from shapely.geometry import Polygon
 
-            polys = coverage_polygons(self.map)
-            self._seen = unary_union(polys) if polys else None
-            self._seen_n = n
+        if not hasattr(self, "_seen_ids"):
+            self._seen_ids, self._seen = set(), None
+        for p in self.map.places():
+            if p.id in self._seen_ids:
+                continue
+            self._seen_ids.add(p.id)
+            if p.footprint is None or len(p.footprint) < 3:
+                continue
+            poly = Polygon(np.asarray(p.footprint, dtype=np.float64)).buffer(0)
+            self._seen = poly if self._seen is None else self._seen.union(poly)
         return self._seen
 
     def _backtrack_goal(self) -> int | None:
