@@ -5,6 +5,7 @@
   <arg name="robot_ip"/>
   <arg name="laser_ip" default="$(arg robot_ip)"/>
   <arg name="jaguar_port" default="10001"/>
+  <arg name="protocol" default="v2"/>  <!-- mmw: the later ASCII (MMW !M) board, TCP -->
   <arg name="hokuyo_port" default="10002"/>
   <arg name="name" default="jaguar"/>
   <arg name="explore" default="true"/>
@@ -23,6 +24,7 @@
     <arg name="robot_ip" value="$(arg robot_ip)"/>
     <arg name="laser_ip" value="$(arg laser_ip)"/>
     <arg name="jaguar_port" value="$(arg jaguar_port)"/>
+    <arg name="protocol" value="$(arg protocol)"/>
     <arg name="hokuyo_port" value="$(arg hokuyo_port)"/>
     <arg name="explore" value="$(arg explore)"/>
     <arg name="map_dir" value="$(arg map_dir)"/>

@@ -5,6 +5,7 @@
   <arg name="robot_ip"/>
   <arg name="laser_ip" default="$(arg robot_ip)"/>
   <arg name="jaguar_port" default="10001"/>
+  <arg name="protocol" default="v2"/>  <!-- v2: binary UDP board; mmw: ASCII board over TCP -->
   <arg name="hokuyo_port" default="10002"/>
   <arg name="jaguar_config" default="$(find bubble_explore_driver)/config/jaguar.yaml"/>
   <arg name="hokuyo_config" default="$(find bubble_explore_driver)/config/hokuyo.yaml"/>
@@ -23,6 +24,7 @@
       <rosparam command="load" file="$(arg jaguar_config)"/>
       <param name="robot_ip" value="$(arg robot_ip)"/>
       <param name="port" value="$(arg jaguar_port)"/>
+      <param name="protocol" value="$(arg protocol)"/>
       <param name="max_linear" value="$(arg max_linear)"/>
       <param name="max_angular" value="$(arg max_angular)"/>
       <param name="tf_prefix" value="$(arg name)"/>
