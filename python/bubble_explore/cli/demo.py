@@ -1,6 +1,12 @@
-"""`bubble-explore demo`: for now, a bubble surface of a synthetic scene (a box room with a ramp,
-ranges from exact ray/plane intersections), built from an unorganized cloud and drawn with its
-double Fourier reconstruction and a rotated copy. Writes figures and the bubble (npz, PCD)."""
+"""`bubble-explore demo`: the main job on the built-in default world.
+
+1. A three-robot exploration of the default world (``webots_outdoor``, thesis Figure 4.2: an
+   outdoor field with obstacles, embedded, no data needed) with the full simulator: each robot runs
+   the single-robot explorer on its own bubbles, the team coordinates through position messages.
+   Writes the paths and the merged team map, coverage over time and a metrics table.
+2. A bubble surface of a synthetic scene (a box room with a ramp, ranges from exact ray/plane
+   intersections), built from an unorganized cloud and drawn with its double Fourier
+   reconstruction and a rotated copy. Writes the figure and the bubble (npz, PCD)."""
 
 from __future__ import annotations
 
@@ -22,7 +28,49 @@ def demo(
 ):
     """Run the main job on the built-in default world and write its figures."""
     out.mkdir(parents=True, exist_ok=True)
-    raise typer.Exit(code=_run_demo(out, seed))
+    code = _run_team_demo(out / "team", seed)
+    raise typer.Exit(code=code or _run_demo(out, seed))
+
+
+DEFAULT_WORLD = "webots_outdoor"
+
+
+def _run_team_demo(out: Path, seed: int = 0, robots: int = 3) -> int:
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bubble_explore.team import coverage_over_time, explore
+    from bubble_explore.team.experiments import WEBOTS_STARTS
+    from bubble_explore.team.plots import save_run_figures
+
+    out.mkdir(parents=True, exist_ok=True)
+    typer.echo(f"demo: {robots}-robot exploration of {DEFAULT_WORLD} (seed {seed})")
+    res = explore(DEFAULT_WORLD, WEBOTS_STARTS[:robots], seed=seed, strategy="coverage")
+    m = res.metrics
+    (out / "metrics.json").write_text(json.dumps(m, indent=2))
+    save_run_figures(res, out, coverage_over_time(res.run))
+    rows = [
+        "| robot | places | moves | distance (m) | area (m2) | true area (m2) | stopped (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in m["per_robot"]:
+        rows.append(
+            f"| {r['robot']} | {r['places']} | {r['moves']} | {r['distance_m']:.0f} | "
+            f"{r['area_m2']:.0f} | {r['true_area_m2']:.0f} | {r['stopped_s']:.0f} |"
+        )
+    rows += [
+        "",
+        f"team: mission {m['mission_time_s']:.0f} s (simulated), thesis-style area "
+        f"{m['area_m2']:.0f} m2, true coverage {m['true_coverage_m2']:.0f} m2 "
+        f"({100 * m['covered_fraction']:.1f} % of the traversable area), overlap "
+        f"{m['overlap']:.2f}, {m['messages_sent']} position messages",
+    ]
+    (out / "metrics.md").write_text("\n".join(rows) + "\n")
+    typer.echo("\n".join(rows))
+    typer.echo(f"wrote {out}/paths.png, coverage.png, metrics.json, metrics.md")
+    return 0
 
 
 def room_with_ramp(directions: np.ndarray, height: float = 0.8) -> np.ndarray:
