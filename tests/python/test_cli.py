@@ -3,10 +3,9 @@
 import subprocess
 import sys
 
-from typer.testing import CliRunner
-
 from bubble_explore import __version__
 from bubble_explore.cli import app
+from typer.testing import CliRunner
 
 
 def test_version_reports_package_version():
