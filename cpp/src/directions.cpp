@@ -82,6 +82,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         Fail(err.str());
     }
     CheckParams(params);
+    if (np >= 65536) Fail("n_pan must be < 65536");
     const double pan_step = grid.pan_step();
     const Eigen::VectorXd tilts = grid.tilts();
 
@@ -93,35 +94,45 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     std::vector<int> n_fin(nt, 0), n_inf(nt, 0);
     double max_finite = -kInf;
     bool negative = false;
-    for (int j = 0; j < nt; ++j) {
+    // Only the part of the bubble at or below f_H is considered (3.2.1): the parallels above it
+    // get no tau_1, are never candidates and block nothing below.
+    const double tilt_eps = 1e-9;
+    int na = 0;
+    while (na < nt && tilts[na] <= params.f_h + tilt_eps) ++na;
+    for (int j = 0; j < na; ++j) {
         const double* row = ranges.row(j).data();
-        double rf = kNaN, s1 = 0.0, s2 = 0.0;
+        int first = 0;
+        while (first < np && !std::isfinite(row[first])) ++first;
+        const double rf = first < np ? row[first] : kNaN;
+        // Branch-free accumulation (cells are a mix of finite, NaN and +inf).
+        double s1 = 0.0, s2 = 0.0, mx = -kInf;
         int nf = 0, ni = 0;
+        bool neg = false;
         for (int k = 0; k < np; ++k) {
             const double r = row[k];
-            if (std::isfinite(r)) {
-                if (nf == 0) rf = r;
-                const double d = r - rf;
-                s1 += d;
-                s2 += d * d;
-                ++nf;
-                max_finite = std::max(max_finite, r);
-                negative |= r < 0.0;
-            } else if (std::isinf(r)) {
-                ++ni;
-                negative |= r < 0.0;
-            }
+            const bool fin = std::isfinite(r);
+            const double d = fin ? r - rf : 0.0;
+            s1 += d;
+            s2 += d * d;
+            nf += fin;
+            ni += std::isinf(r);
+            mx = std::max(mx, fin ? r : -kInf);
+            neg |= r < 0.0;
         }
+        max_finite = std::max(max_finite, mx);
+        negative |= neg;
         ref[j] = rf;
         sum[j] = s1;
         sum2[j] = s2;
         n_fin[j] = nf;
         n_inf[j] = ni;
     }
+    for (int j = na; j < nt && !negative; ++j)
+        for (int k = 0; k < np; ++k) negative |= ranges(j, k) < 0.0;
     if (negative) Fail("ranges must be >= 0 (or NaN / +inf)");
     if (std::all_of(n_fin.begin(), n_fin.end(), [](int n) { return n == 0; }) &&
         std::all_of(n_inf.begin(), n_inf.end(), [](int n) { return n == 0; }))
-        Fail("the bubble has no valid cell (all NaN)");
+        Fail("the bubble has no valid cell (all NaN) at or below f_H");
     // open_range: what +inf stands for in the statistics and the utility.
     out.open_range = !std::isnan(params.open_range) ? params.open_range
                      : std::isfinite(max_finite)    ? max_finite
@@ -164,9 +175,8 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
 
     // Usable parallels: at or below f_H with a valid cell. nu is measured on the one nearest
     // f2 = 0 (the horizon), i.e. the highest usable parallel when the scan stops below it.
-    const double tilt_eps = 1e-9;
-    for (int j = 0; j < nt; ++j) {
-        if (tilts[j] > params.f_h + tilt_eps || std::isnan(out.tau1[j])) continue;
+    for (int j = 0; j < na; ++j) {
+        if (std::isnan(out.tau1[j])) continue;
         if (out.horizon_row < 0 || std::abs(tilts[j]) < std::abs(tilts[out.horizon_row]) - tilt_eps)
             out.horizon_row = j;
     }
@@ -178,10 +188,6 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     out.binary = Mask::Zero(nt, np);
     // Per column: smallest range of an obstacle cell below the current row and its horizontal
     // distance; rows are walked upwards, row-major, for cache locality.
-    // Parallels above f_H are never candidates and block nothing below: only the rows up to the
-    // last accessible one are walked and labelled.
-    int na = 0;
-    while (na < nt && tilts[na] <= params.f_h + tilt_eps) ++na;
     std::vector<double> nearest(np, kInf);
     for (int j = 0; j < na; ++j) {
         const double* row = ranges.row(j).data();
@@ -200,8 +206,8 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
                 bl[k] = b;
                 bi[k] = !std::isnan(r) && !e && !b;
             }
-            if (std::isfinite(r) && r < nearest[k] && (!ground_model || r * sj > floor_z))
-                nearest[k] = r;
+            const bool obst = std::isfinite(r) && (!ground_model || r * sj > floor_z);
+            nearest[k] = std::min(nearest[k], obst ? r : kInf);
         }
     }
 
@@ -229,7 +235,8 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     remap[0] = 0;
     int m = 0;
     out.labels = Labels::Zero(nt, np);
-    std::vector<std::vector<int>> cells;  // cell indices j * np + k per component (0-based)
+    // Cells of each component (0-based), packed as j << 16 | k (n_pan < 65536 is checked).
+    std::vector<std::vector<int>> cells;
     for (int j = 0; j < na; ++j) {
         const int* row = lab.ptr<int>(j);
         for (int k = 0; k < np; ++k) {
@@ -241,7 +248,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
             }
             const int c = remap[root];
             out.labels(j, k) = c;
-            cells[c - 1].push_back(j * np + k);
+            cells[c - 1].push_back(j << 16 | k);
         }
     }
     out.num_components = m;
@@ -288,7 +295,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         double sc = 0.0, ss = 0.0, st = 0.0, sr = 0.0;
         int nr = 0;
         for (int c : idx) {
-            const int j = c / np, k = c % np;
+            const int j = c >> 16, k = c & 0xffff;
             int rel = k - ref;
             if (rel < 0) rel += np;
             sc += cos_pan[rel];
@@ -326,11 +333,11 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         // it does not reach the horizon (an opening seen only low down, e.g. through a door).
         int row = hr;
         bool on_horizon = false;
-        for (int i : idx) on_horizon |= i / np == hr;
-        if (!on_horizon) row = idx.back() / np;
+        for (int i : idx) on_horizon |= (i >> 16) == hr;
+        if (!on_horizon) row = idx.back() >> 16;
         horizon_cols.clear();
         for (int i : idx)
-            if (i / np == row) horizon_cols.push_back(i % np);
+            if ((i >> 16) == row) horizon_cols.push_back(i & 0xffff);
         const int nh = static_cast<int>(horizon_cols.size());
         // The arc [start, start + len) of pans the component spans on the horizon parallel.
         int start = 0, len = np;
@@ -384,7 +391,8 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
             parts[0] = idx;
         } else {
             for (int i : idx) {
-                const int off = ((i % np - start) % np + np) % np;
+                int off = (i & 0xffff) - start;
+                if (off < 0) off += np;
                 int p;
                 if (off < len) {
                     p = std::min(pieces - 1,

@@ -279,10 +279,14 @@ def find_numpy(
     nt, n_pan = r.shape
     step = 2 * math.pi / n_pan
     tilts = np.asarray(g.tilts)
-    valid = ~np.isnan(r)
+    if (r < 0).any():
+        raise ValueError("ranges must be >= 0 (or NaN / +inf)")
+    # Only the part at or below f_H is considered.
+    acc_rows = tilts <= params.f_h + 1e-9
+    valid = ~np.isnan(r) & acc_rows[:, None]
     if not valid.any():
-        raise ValueError("the bubble has no valid cell (all NaN)")
-    finite = np.isfinite(r)
+        raise ValueError("the bubble has no valid cell (all NaN) at or below f_H")
+    finite = np.isfinite(r) & acc_rows[:, None]
     if params.open_range is not None:
         open_range = float(params.open_range)
     else:
@@ -292,8 +296,7 @@ def find_numpy(
         # Sums relative to each parallel's first finite value (open_range if it has none).
         cnt = valid.sum(axis=1)
         vm = np.where(valid, v, np.nan)
-        ref = np.array([row[np.isfinite(row)][0] if np.isfinite(row).any() else open_range
-                        for row in r])  # fmt: skip
+        ref = np.array([row[f][0] if f.any() else open_range for row, f in zip(r, finite)])
         dev = vm - ref[:, None]
         mean_dev = np.nansum(dev, axis=1) / np.maximum(cnt, 1)
         var = np.maximum(0.0, np.nansum(dev * dev, axis=1) / np.maximum(cnt, 1) - mean_dev**2)
