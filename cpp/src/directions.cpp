@@ -197,16 +197,21 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         std::uint8_t* ex = out.explored.row(j).data();
         std::uint8_t* bl = out.blocked.row(j).data();
         std::uint8_t* bi = out.binary.row(j).data();
-        for (int k = 0; k < np; ++k) {
-            const double r = row[k];
-            if (accessible) {
-                const bool e = std::isfinite(r) && r <= t1;
+        // Comparisons with NaN are false and +inf > tau_1, so no class tests are needed:
+        // explored rho <= tau_1 (finite only), blocked by an obstacle below closer than tau_1.
+        if (accessible) {
+            for (int k = 0; k < np; ++k) {
+                const double r = row[k];
+                const bool e = r <= t1;
                 const bool b = nearest[k] < t1;
                 ex[k] = e;
                 bl[k] = b;
-                bi[k] = !std::isnan(r) && !e && !b;
+                bi[k] = (r == r) & !e & !b;
             }
-            const bool obst = std::isfinite(r) && (!ground_model || r * sj > floor_z);
+        }
+        for (int k = 0; k < np; ++k) {
+            const double r = row[k];
+            const bool obst = r < kInf && (!ground_model || r * sj > floor_z);
             nearest[k] = std::min(nearest[k], obst ? r : kInf);
         }
     }
@@ -237,16 +242,20 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     out.labels = Labels::Zero(nt, np);
     // Cells of each component (0-based), packed as j << 16 | k (n_pan < 65536 is checked).
     std::vector<std::vector<int>> cells;
+    std::vector<int> raw_to_comp(n_raw, -1);
     for (int j = 0; j < na; ++j) {
         const int* row = lab.ptr<int>(j);
         for (int k = 0; k < np; ++k) {
             if (row[k] == 0) continue;
-            const int root = dsu.Find(row[k]);
-            if (remap[root] < 0) {
-                remap[root] = ++m;
-                cells.emplace_back();
+            int& c = raw_to_comp[row[k]];
+            if (c < 0) {
+                const int root = dsu.Find(row[k]);
+                if (remap[root] < 0) {
+                    remap[root] = ++m;
+                    cells.emplace_back();
+                }
+                c = remap[root];
             }
-            const int c = remap[root];
             out.labels(j, k) = c;
             cells[c - 1].push_back(j << 16 | k);
         }
