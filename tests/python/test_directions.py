@@ -171,3 +171,17 @@ def test_bad_inputs(grid):
     with pytest.raises(ValueError, match="robot_width"):
         D.find(r, D.DirectionParams(robot_width=-1.0), grid=grid)
     assert isinstance(_core._DirectionParams(), _core._DirectionParams)
+
+
+def test_simulated_office_corridor_axis():
+    """In the simulator's office corridor (along x), the two best directions point along it."""
+    from bubble_explore import sim
+
+    world = sim.office(seed=1)
+    g = BubbleGrid(720, -30 * DEG, 20 * DEG, 26)
+    laser = sim.Laser3D(g, max_range=30.0, noise_std=0.01, seed=2)
+    alpha = 0.35
+    res = D.find(laser.scan(world, (12.0, 0.0, alpha)))
+    assert len(res.directions) >= 2
+    world_headings = sorted(np.cos(res.pans[:2] + alpha))
+    assert world_headings[0] < -0.99 and world_headings[1] > 0.99
