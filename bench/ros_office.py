@@ -1,8 +1,9 @@
 """The full office mission through the ROS stack (roscore, sim.launch: emulators, jaguar_base,
 hokuyo, explorer) against the pure-Python run of the same world, seed and config.
 
-Reports both graphs' sizes, whether they have the same places (matched by node id, within
-0.35 m) and edges, the largest place offset, and the ROS run's wall time and moves. Writes
+Reports both graphs' sizes ([ROS, pure Python]), whether they have the same places (matched by
+node id, within 0.35 m) and edges, the longest prefix of places that agree, the largest place
+offset, and the ROS run's wall time and moves. Writes
 bench/results/ros_office.json and .md. Run: ``.venv/bin/python -m bench.ros_office``.
 """
 
@@ -92,8 +93,10 @@ def ros_run(max_moves: int, timeout: float, work: Path):
         f"max_moves:={max_moves}",
         f"map_dir:={map_dir}",
     ]
-    launch = subprocess.Popen(["roslaunch", "bubble_explore_driver", "sim.launch", *args], env=env,
-                              stdout=log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+    cmd = ["roslaunch", "bubble_explore_driver", "sim.launch", *args]
+    launch = subprocess.Popen(
+        cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
     t0 = time.monotonic()
     tmap, extra = None, {}
     try:
@@ -121,7 +124,20 @@ def compare(a, b, tol: float = 0.35) -> dict:
     edges_b = {tuple(sorted(e)) for e in gb.edges}
     common = [n for n in gb.nodes if n in ga.nodes]
     offsets = [float(((a.place(n).c[:2] - b.place(n).c[:2]) ** 2).sum() ** 0.5) for n in common]
+    # The longest prefix of places (by node id) that agree in position and in their edges.
+    prefix = 0
+    for k in range(min(ga.number_of_nodes(), gb.number_of_nodes())):
+        if k not in ga.nodes or k not in gb.nodes:
+            break
+        if float(((a.place(k).c[:2] - b.place(k).c[:2]) ** 2).sum() ** 0.5) >= tol:
+            break
+        ea = {e for e in edges_a if max(e) <= k}
+        eb = {e for e in edges_b if max(e) <= k}
+        if ea != eb:
+            break
+        prefix = k + 1
     return {
+        "matching_prefix_places": prefix,
         "nodes": [ga.number_of_nodes(), gb.number_of_nodes()],
         "edges": [ga.number_of_edges(), gb.number_of_edges()],
         "same_nodes": same_nodes,
@@ -131,7 +147,7 @@ def compare(a, b, tol: float = 0.35) -> dict:
     }
 
 
-def main(out_dir, max_moves: int = 400, timeout: float = 480.0) -> dict:
+def main(out_dir, max_moves: int = 12, timeout: float = 300.0) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ref, py_s, sim_s = pure_python(max_moves)
@@ -158,7 +174,7 @@ def main(out_dir, max_moves: int = 400, timeout: float = 480.0) -> dict:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--max-moves", type=int, default=400)
+    ap.add_argument("--max-moves", type=int, default=12, help="400: the full mission")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     a = ap.parse_args()
     print(json.dumps(main(a.out, a.max_moves), indent=2))

@@ -1,92 +1,14 @@
-"""A real ROS 1 master for the driver tests: Debian's ``roscore`` on a free port of 127.0.0.1,
-with ROS_HOME and logs in a temporary folder, and this test process as a rospy node.
-
-``ROS_PACKAGE_PATH`` points at ``ros1_driver/`` itself (rospack takes a folder holding a
-package.xml as that package, whatever the folder's name), and ``PATH`` starts with the venv's
-``bin`` so nodes and ``bubble-explore`` run under the project's interpreter.
-"""
-
-from __future__ import annotations
+"""Fixtures of the ROS tests: Debian's ``roscore`` on a free port of 127.0.0.1 (ROS_HOME and logs
+in a temporary folder), this test process as a rospy node, and child processes stopped at
+teardown. Helpers are in ros_helpers.py."""
 
 import os
-import shutil
 import signal
-import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-DRIVER = ROOT / "ros1_driver"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _require(tool: str) -> str:
-    path = shutil.which(tool)
-    if path is None:
-        raise RuntimeError(
-            f"{tool} not found: install Debian's python3-roslaunch and rosbash (make setup)"
-        )
-    return path
-
-
-def ros_env(master_port: int, home: Path) -> dict:
-    env = dict(os.environ)
-    env.update(
-        ROS_MASTER_URI=f"http://127.0.0.1:{master_port}",
-        ROS_IP="127.0.0.1",
-        ROS_HOSTNAME="127.0.0.1",
-        ROS_HOME=str(home),
-        ROS_LOG_DIR=str(home / "log"),
-        ROS_PACKAGE_PATH=str(DRIVER),
-        PATH=f"{Path(sys.executable).parent}:{env.get('PATH', '/usr/bin:/bin')}",
-        BUBBLE_EXPLORE_PYTHON=sys.executable,
-        PYTHONUNBUFFERED="1",
-    )
-    env.pop("ROS_NAMESPACE", None)
-    return env
-
-
-class Processes:
-    """Child processes (nodes, launch files) stopped in reverse order at teardown."""
-
-    def __init__(self, env: dict, log_dir: Path):
-        self.env = env
-        self.log_dir = log_dir
-        self.procs: list[tuple[str, subprocess.Popen]] = []
-
-    def start(self, name: str, *cmd: str) -> subprocess.Popen:
-        log = open(self.log_dir / f"{name}.log", "wb")
-        p = subprocess.Popen(
-            cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-        )
-        self.procs.append((name, p))
-        return p
-
-    def stop(self, p: subprocess.Popen, timeout: float = 5.0) -> None:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGINT)
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-
-    def log(self, name: str) -> str:
-        return (self.log_dir / f"{name}.log").read_text(errors="replace")
-
-    def stop_all(self) -> None:
-        for _, p in reversed(self.procs):
-            self.stop(p)
-        self.procs.clear()
+from ros_helpers import Processes, _require, free_port, ros_env
 
 
 @pytest.fixture(scope="session")
@@ -154,70 +76,3 @@ def procs(roscore, tmp_path):
     p = Processes(roscore["env"], tmp_path)
     yield p
     p.stop_all()
-
-
-def wait_for(pred, timeout=5.0, step=0.02):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
-
-
-class Topic:
-    """Keeps the latest message (and a count) of a topic."""
-
-    def __init__(self, rospy, name, msg_type):
-        import threading
-
-        self.msg = None
-        self.count = 0
-        self.all = []
-        self._lock = threading.Lock()
-        self.sub = rospy.Subscriber(name, msg_type, self._cb, queue_size=50)
-
-    def _cb(self, msg):
-        with self._lock:
-            self.msg = msg
-            self.count += 1
-            self.all.append(msg)
-
-    def close(self):
-        self.sub.unregister()
-
-
-def explore_config(max_moves: int):
-    """The explorer's config as sim.launch gives it (config/explore.yaml), capped in moves."""
-    from bubble_explore.config import load_config
-
-    cfg = load_config(DRIVER / "config" / "explore.yaml")
-    cfg.explorer.max_moves = max_moves
-    return cfg
-
-
-def pure_python_run(world_name: str, start, max_moves: int, seed: int = 0):
-    """The same exploration without ROS: bubble_explore.explore with the simulator's Hokuyo
-    (noise off, as the emulator serves it by default)."""
-    from bubble_explore import sim
-    from bubble_explore.explorer import SimBackend, explore
-
-    cfg = explore_config(max_moves)
-    world = sim.GENERATORS[world_name](seed=seed)
-
-    def backend(w, s, c, sd):
-        b = SimBackend(w, s, c, sd, hokuyo=True)
-        b.sensor.noise = False
-        return b
-
-    return explore(world, starts=[start], seed=seed, config=cfg, backend_factory=backend)
-
-
-def same_structure(tmap, ref, tol: float = 0.35):
-    """Graphs equal in structure: the same places (in order, within ``tol`` metres) and edges."""
-    g, h = tmap.graph, ref.graph
-    assert g.number_of_nodes() == h.number_of_nodes(), (g.number_of_nodes(), h.number_of_nodes())
-    assert {tuple(sorted(e)) for e in g.edges} == {tuple(sorted(e)) for e in h.edges}
-    for n in h.nodes:
-        a, b = tmap.place(n).c, ref.place(n).c
-        assert abs(a[0] - b[0]) < tol and abs(a[1] - b[1]) < tol, (n, a, b)

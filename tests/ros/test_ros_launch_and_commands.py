@@ -7,7 +7,7 @@ import re
 import subprocess
 import time
 
-from conftest import DRIVER, ROOT, Topic, free_port, wait_for
+from ros_helpers import DRIVER, ROOT, Topic, free_port, wait_for
 
 
 def test_jaguar_launch_requires_robot_ip(roscore):

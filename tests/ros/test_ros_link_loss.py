@@ -4,7 +4,7 @@ it, stops and reconnects, the hokuyo node reconnects, and the mission completes.
 import json
 import time
 
-from conftest import Topic, free_port, wait_for
+from ros_helpers import Topic, free_port, wait_for
 
 MOVES = 3
 

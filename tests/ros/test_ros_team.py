@@ -4,7 +4,7 @@ together, exchanging positions on /team/positions (nav_msgs/Odometry)."""
 import json
 import math
 
-from conftest import Topic, free_port, wait_for
+from ros_helpers import Topic, free_port, wait_for
 
 MOVES = 2
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from bubble_explore.hardware import emulator as em
 from bubble_explore.hardware import jaguar as jg
-from conftest import Processes, wait_for
+from ros_helpers import Processes, wait_for
 
 
 class Latest:

@@ -6,7 +6,7 @@ and replayed offline (``bubble-explore replay``) to the same decisions."""
 
 import json
 
-from conftest import Topic, free_port, pure_python_run, same_structure, wait_for
+from ros_helpers import Topic, free_port, pure_python_run, same_structure, wait_for
 
 MOVES = 3
 START = (1.0, 0.0, 0.0)

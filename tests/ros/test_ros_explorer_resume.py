@@ -5,7 +5,7 @@ import json
 import os
 import signal
 
-from conftest import DRIVER, Topic, free_port, wait_for
+from ros_helpers import DRIVER, Topic, free_port, wait_for
 
 MOVES = 4
 
