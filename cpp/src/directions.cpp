@@ -104,21 +104,40 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         int first = 0;
         while (first < np && !std::isfinite(row[first])) ++first;
         const double rf = first < np ? row[first] : kNaN;
-        // Branch-free accumulation (cells are a mix of finite, NaN and +inf).
-        double s1 = 0.0, s2 = 0.0, mx = -kInf;
-        int nf = 0, ni = 0;
+        // Branch-free accumulation (cells are a mix of finite, NaN and +inf), four partial sums
+        // to break the dependency chains.
+        double a1[4] = {0, 0, 0, 0}, a2[4] = {0, 0, 0, 0}, am[4] = {-kInf, -kInf, -kInf, -kInf};
+        int cf[4] = {0, 0, 0, 0}, ci[4] = {0, 0, 0, 0};
         bool neg = false;
-        for (int k = 0; k < np; ++k) {
+        int k = 0;
+        for (; k + 4 <= np; k += 4) {
+            for (int q = 0; q < 4; ++q) {
+                const double r = row[k + q];
+                const bool fin = r < kInf && r > -kInf;
+                const double d = fin ? r - rf : 0.0;
+                a1[q] += d;
+                a2[q] += d * d;
+                cf[q] += fin;
+                ci[q] += r == kInf;
+                am[q] = std::max(am[q], fin ? r : -kInf);
+                neg |= r < 0.0;
+            }
+        }
+        for (; k < np; ++k) {
             const double r = row[k];
-            const bool fin = std::isfinite(r);
+            const bool fin = r < kInf && r > -kInf;
             const double d = fin ? r - rf : 0.0;
-            s1 += d;
-            s2 += d * d;
-            nf += fin;
-            ni += std::isinf(r);
-            mx = std::max(mx, fin ? r : -kInf);
+            a1[0] += d;
+            a2[0] += d * d;
+            cf[0] += fin;
+            ci[0] += r == kInf;
+            am[0] = std::max(am[0], fin ? r : -kInf);
             neg |= r < 0.0;
         }
+        const double s1 = (a1[0] + a1[1]) + (a1[2] + a1[3]);
+        const double s2 = (a2[0] + a2[1]) + (a2[2] + a2[3]);
+        const double mx = std::max(std::max(am[0], am[1]), std::max(am[2], am[3]));
+        const int nf = cf[0] + cf[1] + cf[2] + cf[3], ni = ci[0] + ci[1] + ci[2] + ci[3];
         max_finite = std::max(max_finite, mx);
         negative |= neg;
         ref[j] = rf;
@@ -202,17 +221,21 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         if (accessible) {
             for (int k = 0; k < np; ++k) {
                 const double r = row[k];
-                const bool e = r <= t1;
-                const bool b = nearest[k] < t1;
+                const double nb = nearest[k];
+                const std::uint8_t e = r <= t1;
+                const std::uint8_t b = nb < t1;
                 ex[k] = e;
                 bl[k] = b;
-                bi[k] = (r == r) & !e & !b;
+                bi[k] = static_cast<std::uint8_t>((r == r) & !e & !b);
+                const bool obst = r < kInf && (!ground_model || r * sj > floor_z);
+                nearest[k] = obst && r < nb ? r : nb;
             }
-        }
-        for (int k = 0; k < np; ++k) {
-            const double r = row[k];
-            const bool obst = r < kInf && (!ground_model || r * sj > floor_z);
-            nearest[k] = std::min(nearest[k], obst ? r : kInf);
+        } else {
+            for (int k = 0; k < np; ++k) {
+                const double r = row[k];
+                const bool obst = r < kInf && (!ground_model || r * sj > floor_z);
+                if (obst && r < nearest[k]) nearest[k] = r;
+            }
         }
     }
 
