@@ -43,6 +43,11 @@ class SensorConfig(_Strict):
     n_tilt: int = Field(31, ge=1)
     max_range_m: float = Field(30.0, gt=0)
     noise_std_m: float = Field(0.01, ge=0)
+    dataset_levelled: bool = Field(
+        True,
+        description="dataset mode: serve scans in a level frame (True) or in the sensor's own "
+        "frame, as the thesis did (False)",
+    )
 
 
 class MapConfig(_Strict):

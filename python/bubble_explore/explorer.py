@@ -7,6 +7,13 @@ the map (pose update 3.12-3.14, pose correction 3.3, node assigner 3.15, pruning
 simulation drives several explorers event by event; ``utility`` is the strategy hook (the
 multi-robot utility of 4.1 replaces it).
 
+Hooks for a team (see :class:`Explorer`): ``utility(explorer, node, candidate)`` returns a score,
+or None / NaN / -inf to prune the candidate (status ``pruned``, never taken, and its node no
+longer counts as having work left); :meth:`Explorer.prune_candidate` does the same directly; and
+:meth:`Explorer.goto` queues a target point: the next decision drives there ("goto" action),
+the place reached joins the map and the depth-first stack, and exploration goes on from it
+(hand-over of a lost robot's targets).
+
 :func:`run` is the pipeline: it iterates decide / drive / sense / on_arrival over a
 :class:`Backend` (a simulator, a nearest-scan dataset, the Hokuyo mode), saves the map after every
 place, and resumes from a saved map. Noise is reseeded per move from (seed, move), so a resumed
@@ -84,13 +91,14 @@ class Motion:
 
 @dataclass
 class Action:
-    kind: str  # "explore" | "backtrack"
+    kind: str  # "explore" | "backtrack" | "goto"
     from_node: int
     heading: float  # map-frame heading to drive, rad
     distance: float  # m
     candidate: int | None = None  # index into the node's candidates (explore)
     target: int | None = None  # next node (backtrack)
     goal: int | None = None  # final node of the back-track
+    point: tuple | None = None  # map-frame (x, y) target (goto)
 
 
 class Backend(Protocol):
@@ -312,7 +320,11 @@ class ClosureRecord:
 
 
 class Explorer:
-    """Local (3.2.1) + depth-first global exploration (3.2.2) on a :class:`TopoMap`."""
+    """Local (3.2.1) + depth-first global exploration (3.2.2) on a :class:`TopoMap`.
+
+    ``utility(explorer, node, candidate) -> float | None`` replaces a candidate's own utility
+    (nu rho, 3.3) when choosing the best direction at ``node``; returning None, NaN or -inf
+    prunes that candidate (see :meth:`prune_candidate`)."""
 
     def __init__(
         self,
@@ -348,6 +360,7 @@ class Explorer:
         self.update_s: list = []  # on_arrival: directions, descriptor, assignment
         self.correct_s: list = []  # of which pose correction (3.3)
         self.log: list = []  # one entry per base: estimated and true pose, node, kind
+        self.goals: list = []  # queued goto targets, map-frame (x, y)
         self._last_obs: Observation | None = None
 
     # building places
@@ -412,11 +425,44 @@ class Explorer:
             }
         )
 
+    # team hooks
+    def prune_candidate(self, node: int, k: int, target: int | None = None) -> None:
+        """Rule out candidate ``k`` of ``node`` (e.g. its target is covered by another robot):
+        status ``pruned``, optionally recording the known node it leads to. Pruned candidates
+        are never taken, and a node whose candidates are all pruned, taken or failed is
+        skipped by the back-track. ValueError for an unknown node or index."""
+        if node not in self.map.graph:
+            raise ValueError(f"prune_candidate: no node {node!r} in the map")
+        cands = self.map.place(node).candidates
+        if not isinstance(k, (int, np.integer)) or not 0 <= int(k) < len(cands):
+            raise ValueError(f"prune_candidate: k must index node {node}'s {len(cands)} candidates")
+        cands[int(k)].status = Status.PRUNED
+        if target is not None:
+            cands[int(k)].target = int(target)
+
+    def goto(self, goal) -> None:
+        """Queue a map-frame target point (x, y): the next :meth:`decide` returns a ``goto``
+        action straight to it (a collision stops it early; the place reached is used either
+        way), the place reached is folded into the map like an explored one (new node or loop
+        closure, edge from the current node, pushed on the depth-first stack) and the
+        depth-first exploration carries on from there. Several goals are visited in order; a
+        goal within tau_p of the robot is dropped. Restarts a finished explorer."""
+        g = np.asarray(goal, dtype=np.float64).reshape(-1)
+        if g.size < 2 or g.size > 3 or not np.all(np.isfinite(g)):
+            raise ValueError(f"goto: goal must be finite (x, y[, alpha]), got {goal!r}")
+        self.goals.append((float(g[0]), float(g[1])))
+        self.done = False
+
     # deciding
     def _utility(self, i: int, cand: Candidate) -> float:
         if self.utility is None:
             return cand.utility
-        return float(self.utility(self, i, cand))
+        u = self.utility(self, i, cand)
+        u = math.nan if u is None else float(u)
+        if math.isnan(u) or u == -math.inf:
+            cand.status = Status.PRUNED  # pruned by the hook
+            return -math.inf
+        return u
 
     def decide(self) -> Action | None:
         """The next action, or None when exploration is finished (back at the mother node with
@@ -439,6 +485,16 @@ class Explorer:
         ex = self.config.explorer
         i = self.current
         p = self.map.place(i)
+        while self.goals:  # hand-over targets first
+            gx, gy = self.goals[0]
+            d = np.array([gx, gy]) - self.pose[:2]
+            dist = float(np.hypot(*d))
+            if dist <= self.map.tau_p:
+                self.goals.pop(0)
+                continue
+            return Action(
+                "goto", i, float(math.atan2(d[1], d[0])), dist, point=(float(gx), float(gy))
+            )
         while True:  # local step: best unexplored direction with room to move
             self._prune(i)
             k = self.map.best_candidate(i, lambda n, c: self._utility(n, c))
@@ -579,6 +635,8 @@ class Explorer:
             cand = self.map.place(src).candidates[act.candidate]
             if not motion.ok:
                 cand.status = Status.FAILED
+        if act.kind == "goto" and self.goals:
+            self.goals.pop(0)  # reached, or stopped on the way: given up either way
         node = self._assign(obs, act, motion.ok)
         if act.kind == "explore":
             cand = self.map.place(src).candidates[act.candidate]
@@ -592,7 +650,7 @@ class Explorer:
             self.map.add_edge(src, node, traversed=True)
         self.current = node
         if not self.stack or self.stack[-1] != node:
-            if act.kind == "explore" or self.map.place(node).unexplored():
+            if act.kind in ("explore", "goto") or self.map.place(node).unexplored():
                 self.stack.append(node)
         self._last_obs = obs
         self._log(obs, node, act.kind, estimate)
@@ -642,6 +700,7 @@ class Explorer:
             "decision_s": list(self.decision_s),
             "update_s": list(self.update_s),
             "correct_s": list(self.correct_s),
+            "goals": [list(g) for g in self.goals],
         }
 
     def load_state(self, st: dict, tmap: TopoMap) -> None:
@@ -656,6 +715,7 @@ class Explorer:
         self.decision_s = list(st["decision_s"])
         self.update_s = list(st.get("update_s", []))
         self.correct_s = list(st.get("correct_s", []))
+        self.goals = [tuple(g) for g in st.get("goals", [])]
 
 
 # --- the pipeline
@@ -1029,7 +1089,7 @@ class SimBackend:
             self.world, pose=tuple(float(v) for v in pose), slip=self.slip,
             encoder_noise=self.encoder_noise, radius=0.5 * r.width_m,
             max_slope=math.radians(r.max_slope_deg), speed=min(r.speed_mps, 1.0),
-            turn_rate=min(r.turn_rate_rps, 0.4),
+            turn_rate=min(r.turn_rate_rps, 0.4), back_off=0.3,
         )  # fmt: skip
 
     def reseed(self, seed, move, phase):
@@ -1044,11 +1104,8 @@ class SimBackend:
 
     def set_state(self, st):
         self.robot = self._robot(st["true_pose"])
-        # restore both exactly (the constructor re-wraps the heading and resets odometry), so
-        # a resumed run repeats an uninterrupted one bit for bit
-        self.robot._true[:] = st["true_pose"]
-        if "odometry" in st:
-            self.robot._odom[:] = st["odometry"]
+        # restored exactly, so a resumed run repeats an uninterrupted one bit for bit
+        self.robot.set_state(st["true_pose"], st.get("odometry"))
 
     def sense(self) -> Observation:
         from bubble_explore.bubble import Bubble
@@ -1066,11 +1123,8 @@ class SimBackend:
         o0 = self.robot.odometry
         m1 = self.robot.rotate(dalpha)
         o1 = self.robot.odometry
-        m2 = self.robot.translate(distance)
+        m2 = self.robot.translate(distance)  # after a bump the robot backs off 0.3 m
         t = m1.time + m2.time
-        if not m2.completed and m2.reason == "collision":
-            # bumped: back off a little, as a real base would, so the next move can start
-            t += self.robot.translate(-min(0.3, max(m2.executed, 0.0) + 0.1)).time
         o2 = self.robot.odometry
         if self.hokuyo:  # the 180 degree turn that makes the 240 degree laser see all round
             t += math.pi / self.robot.turn_rate
@@ -1100,7 +1154,9 @@ class DatasetBackend:
         )
         self.pans = np.asarray(self.grid.pans, dtype=np.float64)
         self.tilts = np.asarray(self.grid.tilts, dtype=np.float64)
-        self.sensor = NearestScanSensor(dataset, self.grid, s.max_range_m)
+        self.sensor = NearestScanSensor(
+            dataset, self.grid, s.max_range_m, levelled=s.dataset_levelled
+        )
         self.pose = np.asarray(start, dtype=np.float64).copy()
         self.locs = np.asarray(dataset.positions, dtype=np.float64)[:, :2]
         if reach is None:

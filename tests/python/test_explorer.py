@@ -13,7 +13,7 @@ from _explore_fakes import (
 )
 from bubble_explore.config import ExploreConfig
 from bubble_explore.explorer import Explorer, check_start, explore, run
-from bubble_explore.topomap import Status
+from bubble_explore.topomap import Status, wrap_angle
 
 
 def _cfg(step=5.0, tau_p=2.0, backtrack="thesis", **kw):
@@ -270,3 +270,76 @@ def test_prune_seen_drops_directions_into_seen_ground_only():
     # east: a 30 m disc 10 m east is 1/3 unseen -> kept; west: between two seen discs -> pruned
     assert st == [Status.UNEXPLORED, Status.PRUNED]
     assert b != a
+
+
+def test_utility_hook_prunes_with_none_or_nan_and_the_branch_is_never_walked():
+    util = {(0, 1): 9, (0, 3): 5, (0, 4): 3, (0, 6): 1, (1, 2): 4, (1, 5): 7}
+    be = _tree_backend(util)
+    heading_3 = math.pi / 2  # node 3 is north of the mother, node 5 south of node 1
+
+    def hook(explorer, i, cand):
+        if i == 0 and abs(wrap_angle(cand.heading - heading_3)) < 1e-6:
+            return None
+        if i == 1 and abs(wrap_angle(cand.heading + heading_3)) < 1e-6:
+            return math.nan
+        return cand.utility
+
+    ex = Explorer(_cfg(), (0, 0, 0), directions=be.directions_for(), utility=hook)
+    run(ex, be)
+    assert 3 not in be.visits and 5 not in be.visits
+    assert ex.done and ex.current == ex.map.mother and len(ex.map) == len(TREE_POS) - 2
+    north = [c for c in ex.map.place(0).candidates if abs(wrap_angle(c.heading - heading_3)) < 1e-6]
+    assert [c.status for c in north] == [Status.PRUNED]
+    n1 = next(p for p in ex.map.places() if np.allclose(p.true_pose[:2], TREE_POS[1]))
+    south = [c for c in n1.candidates if abs(wrap_angle(c.heading + heading_3)) < 1e-6]
+    assert [c.status for c in south] == [Status.PRUNED]
+    assert ex.moves == 2 * (len(TREE_POS) - 3)  # each remaining edge out and back
+
+
+def test_prune_candidate_rules_a_direction_out_and_checks_its_arguments():
+    be = _tree_backend({})
+    ex = Explorer(_cfg(), (0, 0, 0), directions=be.directions_for())
+    ex.start(be.sense())
+    n = len(ex.map.place(0).candidates)
+    for k in range(n):
+        ex.prune_candidate(0, k)
+    assert ex.decide() is None and ex.done  # nothing left at the mother: finished
+    with pytest.raises(ValueError, match="node"):
+        ex.prune_candidate(42, 0)
+    with pytest.raises(ValueError, match="k must"):
+        ex.prune_candidate(0, n)
+
+
+def test_goto_drives_to_the_point_adds_the_place_and_explores_on_from_there():
+    world = corridor_world(length=30.0, width=3.0)
+    be = WallBackend(world, (0, 0, 0), n_pan=360)
+    cfg = _cfg(step=6.0, tau_p=2.5, backtrack="skip")
+    ex = Explorer(cfg, (0, 0, 0), directions=parallel_directions())
+    ex.start(be.sense())
+    with pytest.raises(ValueError, match="goal"):
+        ex.goto((math.nan, 0.0))
+    ex.goto((12.0, 0.0))
+    act = ex.decide()
+    assert act.kind == "goto" and act.point == (12.0, 0.0)
+    assert math.isclose(act.distance, 12.0) and math.isclose(act.heading, 0.0, abs_tol=1e-12)
+    ex.pending = None  # decided again by run below
+    run_res = run_from_started(ex, be)
+    first = ex.log[1]
+    assert first["kind"] == "goto" and np.allclose(first["true_pose"][:2], (12.0, 0.0))
+    node = first["node"]
+    assert node != ex.map.mother and ex.map.graph.has_edge(ex.map.mother, node)
+    assert np.allclose(ex.map.place(node).c, (12.0, 0.0))
+    # explored on from the goal down to the dead end, then home: done at the mother
+    assert max(e["true_pose"][0] for e in ex.log) > 30.0 - cfg.explorer.step_m - 1.0
+    assert ex.done and ex.current == ex.map.mother and not ex.goals
+    assert run_res > 0
+
+
+def run_from_started(ex, be):
+    """decide / drive / sense / on_arrival until done; returns the path length."""
+    length = 0.0
+    while (act := ex.decide()) is not None:
+        m = be.drive(wrap_angle(act.heading - ex.pose[2]), act.distance)
+        ex.on_arrival(be.sense(), m)
+        length += m.odometry[1]
+    return length

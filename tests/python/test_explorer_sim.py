@@ -100,3 +100,81 @@ def test_resume_on_the_simulator_repeats_the_uninterrupted_run(tmp_path):
     run(ex2, be2, seed=3, out=tmp_path, resume=True)
     assert ex2.moves == ref.moves and ex2.map.same_as(ref.map)
     assert [e["true_pose"] for e in ex2.log] == [e["true_pose"] for e in ref.log]
+
+
+def _walled_flat():
+    w = sim.flat(20.0)
+    w.add_obstacles([sim.worlds.make_wall(w.ground, (3.0, -5.0), (3.0, 5.0))])
+    return w
+
+
+def test_robot_set_state_restores_exactly_and_checks_its_input():
+    w = sim.flat(20.0)
+    r = sim.Robot(w, pose=(0.0, 0.0, 0.0))
+    true, odom = (1.0, -2.0, 3.5), (1.25, -2.5, -3.0)  # heading outside [-pi, pi): kept as given
+    r.set_state(true, odom)
+    assert r.true_pose.tolist() == list(true) and r.odometry.tolist() == list(odom)
+    r.set_state((2.0, 2.0, 0.1))
+    assert r.odometry.tolist() == [2.0, 2.0, 0.1]
+    with pytest.raises(ValueError, match="true_pose"):
+        r.set_state((1.0, math.nan, 0.0))
+    with pytest.raises(ValueError, match="odometry"):
+        r.set_state((1.0, 1.0, 0.0), (1.0, 2.0))
+    with pytest.raises(ValueError, match="outside the region"):
+        r.set_state((50.0, 0.0, 0.0))
+
+
+def test_robot_touching_a_wall_drives_away_but_not_into_it():
+    w = _walled_flat()
+    r = sim.Robot(w, pose=(0.0, 0.0, 0.0), radius=0.35)
+    r.set_state((3.0 - 0.075 - 0.3, 0.0, 0.0))  # 0.3 m from the wall face: overlapping it
+    assert bool(w.collides(*r.true_pose[:2], 0.35))
+    into = r.translate(0.5)
+    assert not into.completed and into.reason == "collision" and into.executed == 0.0
+    away = r.translate(-1.0)
+    assert away.completed and r.true_pose[0] == pytest.approx(3.0 - 0.075 - 1.3)
+
+
+def test_robot_backs_off_after_a_bump():
+    w = _walled_flat()
+    r = sim.Robot(w, pose=(0.0, 0.0, 0.0), radius=0.35, back_off=0.3)
+    m = r.translate(5.0)
+    assert not m.completed and m.reason == "collision"
+    face = 3.0 - 0.075 - 0.35  # where the disc touches the wall
+    assert face - 0.06 < m.executed <= face
+    assert m.backed_off == pytest.approx(0.3)
+    assert r.true_pose[0] == pytest.approx(m.executed - 0.3)
+    assert r.distance == pytest.approx(m.executed + 0.3)
+    nxt = r.translate(0.2)  # room to move again
+    assert nxt.completed
+    with pytest.raises(ValueError, match="back_off"):
+        sim.Robot(w, pose=(0.0, 0.0, 0.0), back_off=-1.0)
+
+
+def test_nearest_scan_unlevelled_keeps_the_sensor_frame_tilts(tmp_path):
+    from bubble_explore.bubble import BubbleGrid
+    from bubble_explore.datasets import Cpet3dmDataset, NearestScanSensor
+    from bubble_explore.datasets.cpet3dm import write_gt, write_xyz
+
+    # one scan, nose pitched down by 4 deg (REP-103: +pitch about y), points in its own frame
+    # at -10 deg elevation straight ahead, 10 m away
+    pitch = math.radians(4.0)
+    c, s = math.cos(pitch), math.sin(pitch)
+    gt = np.eye(4)
+    gt[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    gt[:3, 3] = (1.0, 2.0, 0.8)
+    f = math.radians(-10.0)
+    pts = np.array([[10 * math.cos(f), 0.0, 10 * math.sin(f)]])
+    d = tmp_path / "s" / "s_000"
+    d.mkdir(parents=True)
+    write_gt(d / "s_000.gt", gt)
+    write_xyz(d / "s_000.xyz", pts)
+    ds = Cpet3dmDataset(tmp_path / "s")
+    grid = BubbleGrid(360, math.radians(-16), math.radians(-5), 23)
+    tilts = np.degrees(np.asarray(grid.tilts))
+    for levelled, want in ((False, -10.0), (True, -14.0)):
+        b = NearestScanSensor(ds, grid, 30.0, levelled=levelled).scan(None, (1.0, 2.0, 0.0))
+        r = np.asarray(b.ranges)
+        rows, cols = np.nonzero(np.isfinite(r))
+        assert rows.size == 1 and tilts[rows[0]] == pytest.approx(want, abs=0.3)
+        assert r[rows[0], cols[0]] == pytest.approx(10.0, abs=1e-6)

@@ -125,16 +125,34 @@ class Scan:
         t = self.world_from_sensor
         return self.points @ t[:3, :3].T + t[:3, 3]
 
-    def to_bubble(self, grid, max_range: float, heading: float | None = None, pose=None):
-        """A bubble of this scan in a level frame at the sensor, pan measured from ``heading``
-        (default the sensor's yaw); cells with no point are NaN. ``pose`` (default the
-        sensor's (x, y, heading)) is stored in the bubble."""
+    def to_bubble(
+        self,
+        grid,
+        max_range: float,
+        heading: float | None = None,
+        pose=None,
+        levelled: bool = True,
+    ):
+        """A bubble of this scan, pan measured from ``heading`` (default the sensor's yaw);
+        cells with no point are NaN. ``pose`` (default the sensor's (x, y, heading)) is stored
+        in the bubble.
+
+        ``levelled`` (default): in a level frame at the sensor (the recorded pitch and roll
+        removed, tilts are true elevations). ``levelled=False``: in the sensor's own frame, as
+        the thesis used the scans (3.4.1), only turned about the sensor's z axis by
+        ``heading - yaw``; on a pitched scan the tilt window then keeps the cells the sensor
+        itself recorded in it."""
         from bubble_explore.bubble import Bubble
 
         x, y, yaw = self.pose2
         heading = yaw if heading is None else float(heading)
-        c, s = math.cos(heading), math.sin(heading)
-        d = self.world_points() - self.position
+        if levelled:
+            c, s = math.cos(heading), math.sin(heading)
+            d = self.world_points() - self.position
+        else:
+            da = heading - yaw
+            c, s = math.cos(da), math.sin(da)
+            d = self.points
         local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
         pose = (x, y, heading) if pose is None else tuple(float(v) for v in pose)
         bubble = Bubble.from_points(local, grid, max_range)
@@ -211,15 +229,17 @@ class NearestScanSensor:
     :meth:`scan` (same call as :meth:`bubble_explore.sim.Laser3D.scan`; the world is not used)
     returns the nearest scan's bubble, with pans measured from the robot's heading and the
     robot's pose stored in it; :attr:`last_index` and :attr:`last_offset` (metres between the
-    robot and the recording position) tell what was served.
+    robot and the recording position) tell what was served. ``levelled`` (default True) as in
+    :meth:`Scan.to_bubble`: False serves the scans in the sensor frame, as the thesis did.
     """
 
-    def __init__(self, dataset: Cpet3dmDataset, grid, max_range: float):
+    def __init__(self, dataset: Cpet3dmDataset, grid, max_range: float, levelled: bool = True):
         if not isinstance(dataset, Cpet3dmDataset):
             raise TypeError(f"dataset must be a Cpet3dmDataset, got {type(dataset).__name__}")
         self.dataset = dataset
         self.grid = grid
         self.max_range = float(max_range)
+        self.levelled = bool(levelled)
         self.last_index: int | None = None
         self.last_offset: float | None = None
 
@@ -229,4 +249,6 @@ class NearestScanSensor:
         scan = self.dataset[i]
         self.last_index = i
         self.last_offset = float(np.hypot(*(scan.position[:2] - (x, y))))
-        return scan.to_bubble(self.grid, self.max_range, heading=alpha, pose=(x, y, alpha))
+        return scan.to_bubble(
+            self.grid, self.max_range, heading=alpha, pose=(x, y, alpha), levelled=self.levelled
+        )

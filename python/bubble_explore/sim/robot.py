@@ -13,7 +13,13 @@ own seeded generator (three normal draws per primitive, whatever happens):
 Odometry integrates the measured track length along its believed heading, in 2D (it knows
 nothing of slopes). A translation stops early, and says why, if the next step would collide with
 an obstacle or the region's edge (``"collision"``) or stand on ground steeper than ``max_slope``
-(``"too steep"``).
+(``"too steep"``). A robot that already touches an obstacle (slip drift, a start or restored
+state against a wall) may still take steps that increase its clearance, so it can drive away.
+With ``back_off > 0`` a translation stopped by a collision then reverses up to ``back_off``
+metres (no more than it drove plus 0.1 m), as a real base does after a bump, so the next move can
+start; :attr:`MotionResult.backed_off` says how far (true track length).
+
+:meth:`Robot.set_state` restores a true pose and odometry exactly (resume, hand-over).
 """
 
 from __future__ import annotations
@@ -36,13 +42,16 @@ def wrap_angle(a: float) -> float:
 @dataclass(frozen=True)
 class MotionResult:
     """What a primitive did: ``completed`` or stopped by ``reason``; ``commanded`` and
-    ``executed`` amounts (metres or radians, true track length / turn), ``time`` in seconds."""
+    ``executed`` amounts (metres or radians, true track length / turn, the back-off not
+    included), ``time`` in seconds (back-off included), ``backed_off`` metres reversed after a
+    collision (>= 0)."""
 
     completed: bool
     reason: str | None
     commanded: float
     executed: float
     time: float
+    backed_off: float = 0.0
 
 
 class Robot:
@@ -61,6 +70,7 @@ class Robot:
         turn_rate: float = JAGUAR_MAX_TURN_RATE,
         step: float = 0.05,
         footprint=JAGUAR_FOOTPRINT,
+        back_off: float = 0.0,
     ):
         if not isinstance(world, World):
             raise TypeError(f"world must be a bubble_explore.sim.World, got {type(world).__name__}")
@@ -75,6 +85,8 @@ class Robot:
             )
         if not step > 0:
             raise ValueError(f"step must be > 0, got {step}")
+        if not (math.isfinite(back_off) and back_off >= 0):
+            raise ValueError(f"back_off must be finite and >= 0 m, got {back_off}")
         self.world = world
         self.slip = float(slip)
         self.encoder_noise = float(encoder_noise)
@@ -86,6 +98,7 @@ class Robot:
         self.turn_rate = float(turn_rate)
         self.step = float(step)
         self.footprint = footprint
+        self.back_off = float(back_off)
         pose = world.starts[0] if pose is None else pose
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -126,6 +139,41 @@ class Robot:
         """(pitch, roll) in radians, REP-103 (pitch > 0 is nose down)."""
         r = self.world_from_base[:3, :3]
         return (float(-math.asin(np.clip(r[2, 0], -1, 1))), float(math.atan2(r[2, 1], r[2, 2])))
+
+    def set_state(self, true_pose, odometry=None) -> None:
+        """Put the robot at ``true_pose`` (x, y, alpha) with odometry ``odometry`` (default: the
+        true pose), exactly as given (no re-wrapping), e.g. to resume a saved run or hand a
+        mission over. Time, distance and the noise generator are kept; the path gets the new
+        position. ValueError for anything but 3 finite numbers each, or a pose whose centre lies
+        inside an obstacle or outside the region."""
+        t = np.asarray(true_pose, dtype=np.float64).reshape(-1)
+        if t.shape != (3,) or not np.all(np.isfinite(t)):
+            raise ValueError(f"true_pose must be 3 finite numbers (x, y, alpha), got {true_pose!r}")
+        o = t if odometry is None else np.asarray(odometry, dtype=np.float64).reshape(-1)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"odometry must be 3 finite numbers (x, y, alpha), got {odometry!r}")
+        if bool(self.world.collides(t[0], t[1], 0.0)):
+            raise ValueError(f"true_pose {tuple(t)} is inside an obstacle or outside the region")
+        self._true = t.copy()
+        self._odom = o.copy()
+        self.path.append(self._true[:2].copy())
+
+    def clearance(self, x: float, y: float) -> float:
+        """Distance (m) from (x, y) to the nearest obstacle footprint or the region's edge."""
+        import shapely
+
+        blocked = self.world.obstacle_union(0.0)
+        d = math.inf if blocked.is_empty else float(shapely.distance(blocked, shapely.points(x, y)))
+        edge = float(shapely.distance(self.world.region.boundary, shapely.points(x, y)))
+        return min(d, edge)
+
+    def _step_blocked(self, x, y, nx, ny) -> bool:
+        if not bool(self.world.collides(nx, ny, self.radius)):
+            return False
+        # touching already: a step that moves away from what it touches is allowed
+        if bool(self.world.collides(x, y, self.radius)):
+            return not self.clearance(nx, ny) > self.clearance(x, y) + 1e-9
+        return True
 
     def sense(self, sensor, believed: bool = True):
         """A scan by ``sensor`` (e.g. :class:`Laser3D`) from the true pose; the bubble carries
@@ -168,7 +216,7 @@ class Robot:
             along = float(gx) * ux + float(gy) * uy
             horiz = ds / math.sqrt(1.0 + along * along)
             nx, ny = x + horiz * ux, y + horiz * uy
-            if bool(self.world.collides(nx, ny, self.radius)):
+            if self._step_blocked(x, y, nx, ny):
                 reason = "collision"
                 break
             if float(self.world.slope(nx, ny)) > self.max_slope:
@@ -183,7 +231,18 @@ class Robot:
         self.distance += done
         t = done / self.speed
         self.time += t
-        return MotionResult(reason is None, reason, distance, float(sign * done), float(t))
+        backed = 0.0
+        if reason == "collision" and self.back_off > 0:
+            keep, self.back_off = self.back_off, 0.0
+            try:  # reverse (three more draws, like any translation)
+                back = self.translate(-sign * min(keep, max(done, 0.0) + 0.1))
+            finally:
+                self.back_off = keep
+            t += back.time
+            backed = abs(back.executed)
+        return MotionResult(
+            reason is None, reason, distance, float(sign * done), float(t), float(backed)
+        )
 
     def move_to(self, x: float, y: float) -> list[MotionResult]:
         """Turn towards (x, y) as odometry sees it, then drive there: [rotate, translate]."""
