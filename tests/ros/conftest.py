@@ -8,7 +8,7 @@ import subprocess
 import time
 
 import pytest
-from ros_helpers import Processes, _require, free_port, ros_env
+from ros_helpers import Processes, _require, clear_params, free_port, ros_env
 
 
 @pytest.fixture(scope="session")
@@ -51,6 +51,8 @@ def roscore(tmp_path_factory):
         except OSError:
             pass  # master not up yet
         if core.poll() is not None or time.monotonic() - t0 > 30:
+            if core.poll() is None:
+                os.killpg(core.pid, signal.SIGKILL)
             raise RuntimeError(f"roscore did not start:\n{(home / 'roscore.log').read_text()}")
         time.sleep(0.1)
     yield {"env": env, "home": home, "port": port}
@@ -76,3 +78,4 @@ def procs(roscore, tmp_path):
     p = Processes(roscore["env"], tmp_path)
     yield p
     p.stop_all()
+    clear_params()

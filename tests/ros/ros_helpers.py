@@ -153,3 +153,21 @@ def same_structure(tmap, ref, tol: float = 0.35):
     for n in h.nodes:
         a, b = tmap.place(n).c, ref.place(n).c
         assert abs(a[0] - b[0]) < tol and abs(a[1] - b[1]) < tol, (n, a, b)
+
+
+KEEP_PARAMS = ("/rosdistro", "/rosversion", "/run_id", "/roslaunch")
+
+
+def clear_params() -> None:
+    """Delete what nodes and launch files left on the parameter server (private ``_x:=``
+    parameters outlive their node), so one test's settings never leak into the next."""
+    import rosgraph
+
+    master = rosgraph.Master("/pytest_cleanup")
+    tops = {"/" + n.strip("/").split("/")[0] for n in master.getParamNames()}
+    for top in sorted(tops):
+        if not top.startswith(KEEP_PARAMS):
+            try:
+                master.deleteParam(top)
+            except rosgraph.MasterError:
+                pass

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from bubble_explore.hardware import emulator as em
 from bubble_explore.hardware import jaguar as jg
-from ros_helpers import Processes, wait_for
+from ros_helpers import Processes, clear_params, wait_for
 
 
 class Latest:
@@ -74,6 +74,7 @@ def stack(roscore, rosnode, tmp_path_factory):
     for s in subs:
         s.unregister()
     procs.stop_all()
+    clear_params()
     emu.close()
 
 
