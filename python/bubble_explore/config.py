@@ -78,6 +78,12 @@ class ExplorerConfig(_Strict):
 
     step_m: float = Field(5.0, gt=0, description="prespecified move length (20 m on p2at_met)")
     min_step_m: float = Field(0.5, gt=0, description="shorter free range: direction refused")
+    cap_by_free_range: bool = Field(
+        True,
+        description="cap a step by the free range the bubble shows ahead (False: the thesis' "
+        "nearest-scan runs, a virtual robot moving the full step; a backend's served-area "
+        "limit still applies)",
+    )
     margin_m: float = Field(0.6, ge=0, description="stop this far before an obstacle")
     backtrack: Literal["thesis", "skip"] = Field(
         "skip",

@@ -322,6 +322,12 @@ class ClosureRecord:
 class Explorer:
     """Local (3.2.1) + depth-first global exploration (3.2.2) on a :class:`TopoMap`.
 
+    ``reach_limit(xy, heading, step) -> metres`` (optional, e.g.
+    :meth:`DatasetBackend.reach_limit`): how far from map-frame ``xy`` along ``heading`` the
+    robot may go (at most ``step``); a direction's free range is capped by it, so a move stays
+    inside the area the backend serves, and a direction that leaves it at once is failed (out
+    of bounds) like one blocked by an obstacle.
+
     ``utility(explorer, node, candidate) -> float | None`` replaces a candidate's own utility
     (nu rho, 3.3) when choosing the best direction at ``node``; returning None, NaN or -inf
     prunes that candidate (see :meth:`prune_candidate`)."""
@@ -335,6 +341,7 @@ class Explorer:
         utility: Callable[[Explorer, int, Candidate], float] | None = None,
         slope_fn: Callable[[Observation], dict] | None = None,
         robot_id: int = 0,
+        reach_limit: Callable[[np.ndarray, float, float], float] | None = None,
     ):
         self.config = config or ExploreConfig()
         m = self.config.map
@@ -350,6 +357,7 @@ class Explorer:
         self.utility = utility
         self.slope_fn = slope_fn
         self.robot_id = robot_id
+        self.reach_limit = reach_limit
         self.current: int | None = None
         self.stack: list = []
         self.pending: Action | None = None
@@ -377,10 +385,15 @@ class Explorer:
             for pan, util in self.directions(obs):
                 if util < cfg.explorer.min_utility:
                     continue
-                fr = free_range(obs, pan, cfg, obst)
+                fr = free_range(obs, pan, cfg, obst) if cfg.explorer.cap_by_free_range else math.inf
+                heading = wrap_angle(self.pose[2] + pan)
+                if self.reach_limit is not None:
+                    # the world's edge (a data set's served area) counts as an obstacle
+                    lim = float(self.reach_limit(self.pose[:2], heading, cfg.explorer.step_m))
+                    fr = min(fr, lim + cfg.explorer.margin_m)
                 cands.append(
                     Candidate(
-                        heading=wrap_angle(self.pose[2] + pan),
+                        heading=heading,
                         utility=float(util),
                         free_range=fr,
                         pan=float(pan),
@@ -993,7 +1006,10 @@ def explore(
                 warnings.warn(
                     "bubble_explore.pose is unavailable: no pose correction", stacklevel=2
                 )
-    ex = Explorer(config, start, directions=directions, corrector=corrector)
+    ex = Explorer(
+        config, start, directions=directions, corrector=corrector,
+        reach_limit=getattr(backend, "reach_limit", None),
+    )  # fmt: skip
     res = run(ex, backend, seed=seed, out=Path(out) if out else None, resume=resume,
               progress=progress)  # fmt: skip
     metrics = map_metrics([res], world, config)
@@ -1136,11 +1152,18 @@ class SimBackend:
 class DatasetBackend:
     """Nearest-scan mode (thesis 3.4.1): the robot is virtual and moves exactly as commanded;
     at each base it is served the recorded scan nearest to it (a CPET3DM set through
-    ``bubble_explore.datasets.NearestScanSensor``), with pans from its own heading. A move that
-    would end farther than ``reach`` from every recorded location fails and leaves the robot
-    where it was. ``truth`` (optional) is the world the set was recorded in, for true coverage."""
+    ``bubble_explore.datasets.NearestScanSensor``), with pans from its own heading. The served
+    area (:func:`served_area`) is within ``reach`` (default 1.5 x the median spacing) of a
+    recorded location and inside the locations' hull grown by half the spacing; a move that
+    would end outside it fails and leaves the robot where it was, and :meth:`reach_limit`
+    lets the explorer cap its steps to stay inside. With ``clip`` (default) the served area's
+    edge is a wall in the bubbles (:meth:`clip_ranges`), so directions point into the set and
+    not out of it. ``truth`` (optional) is the world the set
+    was recorded in, for true coverage."""
 
-    def __init__(self, dataset, start, config: ExploreConfig, reach: float | None = None):
+    def __init__(
+        self, dataset, start, config: ExploreConfig, reach: float | None = None, clip=True
+    ):
         from bubble_explore.bubble import BubbleGrid
         from bubble_explore.datasets import Cpet3dmDataset, NearestScanSensor
 
@@ -1159,11 +1182,14 @@ class DatasetBackend:
         )
         self.pose = np.asarray(start, dtype=np.float64).copy()
         self.locs = np.asarray(dataset.positions, dtype=np.float64)[:, :2]
-        if reach is None:
+        spacing = 10.0
+        if len(self.locs) > 1:
             d = np.hypot(*(self.locs[:, None] - self.locs[None]).transpose(2, 0, 1))
             np.fill_diagonal(d, np.inf)
-            reach = 1.5 * float(np.median(d.min(axis=1))) if len(self.locs) > 1 else 10.0
-        self.reach = float(reach)
+            spacing = float(np.median(d.min(axis=1)))
+        self.reach = 1.5 * spacing if reach is None else float(reach)
+        self.area = served_area(self.locs, self.reach, 0.5 * spacing)
+        self.clip = bool(clip)
         self.h = config.robot.sensor_height_m
         self.served: list = []
 
@@ -1176,15 +1202,64 @@ class DatasetBackend:
     def set_state(self, st):
         self.pose = np.array(st["pose"], dtype=np.float64)
 
+    def inside(self, xy) -> bool:
+        """Whether (x, y) lies in the served area (see :func:`served_area`)."""
+        import shapely
+
+        return bool(shapely.contains_xy(self.area, float(xy[0]), float(xy[1])))
+
+    def reach_limit(self, xy, heading: float, step: float, resolution: float = 0.25) -> float:
+        """How far (m, at most ``step``) from ``xy`` along ``heading`` the robot stays in the
+        served area: every point of the move, not only its end (0 when it starts outside)."""
+        import shapely
+
+        n = max(1, int(math.ceil(step / resolution)))
+        t = np.linspace(0.0, step, n + 1)
+        x = float(xy[0]) + t * math.cos(heading)
+        y = float(xy[1]) + t * math.sin(heading)
+        ok = shapely.contains_xy(self.area, x, y)
+        if ok.all():
+            return float(step)
+        first_out = int(np.argmin(ok))
+        return float(t[first_out - 1]) if first_out > 0 else 0.0
+
     def nearest(self, xy) -> int:
         return int(np.argmin(np.hypot(*(self.locs - np.asarray(xy)[:2]).T)))
 
     def sense(self) -> Observation:
         b = self.sensor.scan(None, self.pose)
         self.served.append(self.sensor.last_index)
-        return Observation(np.asarray(b.ranges), self.pans, self.tilts, bubble=b,
+        r = np.asarray(b.ranges, dtype=np.float64)
+        if self.clip:
+            from bubble_explore.bubble import Bubble
+
+            pose = b.pose
+            r = self.clip_ranges(r)
+            b = Bubble.from_ranges(r, self.grid)
+            b.pose = pose
+        return Observation(r, self.pans, self.tilts, bubble=b,
                            true_pose=self.pose.copy(), max_range=self.sensor.max_range,
                            sensor_height=self.h)  # fmt: skip
+
+    def clip_ranges(self, r: np.ndarray) -> np.ndarray:
+        """The served area's edge seen as a wall: along each pan, a cell whose ground point
+        (measured, or where an open or empty downward ray would meet flat ground) lies beyond
+        the edge gets the range of a vertical wall standing on the edge."""
+        mr = float(self.sensor.max_range)
+        edge = np.array(
+            [self.reach_limit(self.pose[:2], self.pose[2] + p, mr, 0.5) for p in self.pans]
+        )
+        if np.all(edge >= mr):
+            return r
+        t = self.tilts[:, None]
+        cos_t = np.cos(t)
+        with np.errstate(divide="ignore"):
+            ground = np.where(t < -1e-9, self.h / np.tan(-np.minimum(t, -1e-9)), np.inf)
+        reach = np.where(np.isfinite(r), r * cos_t, np.minimum(mr * cos_t, ground))
+        beyond = (reach > edge[None, :]) & (edge[None, :] < mr)
+        out = r.copy()
+        out[beyond] = np.broadcast_to(edge[None, :] / cos_t, r.shape)[beyond]
+        return out
 
     def drive(self, dalpha, distance) -> Motion:
         a = wrap_angle(self.pose[2] + dalpha)
@@ -1192,10 +1267,23 @@ class DatasetBackend:
         rb = self.config.robot
         t = abs(dalpha) / rb.turn_rate_rps
         self.pose[2] = a
-        if np.hypot(*(self.locs[self.nearest(dest)] - dest)) > self.reach:
+        if not self.inside(dest):
             return Motion(False, (dalpha, 0.0), "outside the data set", self.pose.copy(), t)
         self.pose = np.array([dest[0], dest[1], a])
         return Motion(True, (dalpha, distance), "", self.pose.copy(), t + distance / rb.speed_mps)
+
+
+def served_area(locs, reach: float, hull_margin: float):
+    """Where a nearest-scan set serves a scan that is still near the robot: within ``reach`` of
+    a recorded location and inside the locations' convex hull grown by ``hull_margin`` (so
+    the robot does not leave the set at its edge). A prepared shapely geometry."""
+    import shapely
+    from shapely.geometry import MultiPoint
+
+    pts = MultiPoint([tuple(p) for p in np.asarray(locs, dtype=np.float64)[:, :2]])
+    area = pts.buffer(reach, quad_segs=8).intersection(pts.convex_hull.buffer(hull_margin))
+    shapely.prepare(area)
+    return area
 
 
 class DatasetWorld:

@@ -8,7 +8,13 @@ from bubble_explore import sim
 from bubble_explore.cli.explore import p2at_config
 from bubble_explore.config import ExploreConfig
 from bubble_explore.datasets import generate_p2at_met
-from bubble_explore.explorer import DatasetWorld, SimBackend, explore, resolve_world
+from bubble_explore.explorer import (
+    DatasetBackend,
+    DatasetWorld,
+    SimBackend,
+    explore,
+    resolve_world,
+)
 
 
 def _office_cfg(mode="laser3d"):
@@ -72,6 +78,39 @@ def test_nearest_scan_dataset_mode(tmp_path):
         assert np.hypot(*(locs - p.c).T).min() < 30.0
     with pytest.raises(ValueError, match="outside the world"):
         explore(dw, starts=[(500.0, 0.0, 0.0)], config=cfg)
+    # every place stays in the served area, also from a start at the set's corner
+    corner = tuple(locs[np.argmax(locs.sum(axis=1))]) + (0.0,)
+    be = DatasetBackend(dw.dataset, corner, cfg)
+    for s in (start, corner):
+        res = explore(dw, starts=[s], config=cfg, seed=0)
+        assert all(be.inside(p.c) for p in res.graph.places())
+
+
+def test_served_area_caps_moves_and_walls_off_the_set_edge(tmp_path):
+    w = sim.planetary(seed=0)
+    folder = generate_p2at_met(tmp_path, seed=0, world=w, shape=(3, 5))
+    ds = DatasetWorld(folder).dataset
+    locs = np.asarray(ds.positions)[:, :2]
+    cfg = p2at_config()
+    be = DatasetBackend(ds, (*locs[0], 0.0), cfg)
+    xmin = locs[:, 0].min()
+    # heading west from the westmost column: the hull (grown by half a spacing) ends there
+    west = locs[np.argmin(locs[:, 0])]
+    spacing = be.reach / 1.5
+    lim = be.reach_limit(west, math.pi, 20.0, resolution=0.05)
+    assert lim == pytest.approx(west[0] - (xmin - 0.5 * spacing), abs=0.1)
+    assert be.reach_limit(west, 0.0, 5.0) == 5.0  # inwards: the full step
+    m = be.drive(math.pi - be.pose[2], 20.0)
+    assert not m.ok and m.reason == "outside the data set"
+    # the edge is a wall: no ground point of a served bubble lies outside the served area
+    be.pose = np.array([*west, 0.0])
+    obs = be.sense()
+    r = obs.ranges
+    fin = np.isfinite(r)
+    d = (r * np.cos(obs.tilts)[:, None])[fin]
+    ang = np.broadcast_to(obs.pans[None, :], r.shape)[fin]
+    xy = west + 0.999 * d[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    assert all(be.inside(p) for p in xy[:: max(1, len(xy) // 400)])
 
 
 def test_bad_dataset_folder(tmp_path):

@@ -49,9 +49,12 @@ def _config(config_file: Path | None, **overrides):
     return cfg
 
 
-def p2at_config(cfg=None):
+def p2at_config(cfg=None, levelled: bool = True):
     """The thesis' CPET3DM setting: nearest scan, f1 0.3 deg, f2 -16..-5 deg at 0.5 deg, 20 m
-    steps, a 0.8 m laser mast (the set's generator)."""
+    steps, a 0.8 m laser mast (the set's generator). As in the thesis the virtual robot moves
+    the full 20 m (no free-range cap; only the data set's served area caps a step), tau_p =
+    6 m (0.3 x the step; the thesis gives no value). ``levelled=False`` serves the scans in
+    the sensor frame, as the thesis did."""
     from bubble_explore.config import ExploreConfig
 
     cfg = cfg or ExploreConfig()
@@ -63,7 +66,9 @@ def p2at_config(cfg=None):
     cfg.sensor.max_range_m = 30.0
     cfg.robot.sensor_height_m = 0.8
     cfg.explorer.step_m = 20.0
-    cfg.map.tau_p_m = 8.0
+    cfg.explorer.cap_by_free_range = False
+    cfg.sensor.dataset_levelled = bool(levelled)
+    cfg.map.tau_p_m = 6.0
     cfg.explorer.pose_correction = "none"  # the robot moves exactly in nearest-scan mode
     return cfg
 
@@ -325,7 +330,20 @@ def compare_cmd(
     typer.echo(table)
 
 
-def table_3_1(out: Path, seed: int = 0, progress: bool = True) -> list:
+def forward_path_m(explorer) -> float:
+    """Length of the explore moves only (no back-tracking): how the thesis counts path in Table
+    3.1 (there, path = places x 20 m)."""
+    log = explorer.log
+    return float(
+        sum(
+            np.hypot(*np.subtract(log[k]["pose"][:2], log[k - 1]["pose"][:2]))
+            for k in range(1, len(log))
+            if log[k]["kind"] == "explore"
+        )
+    )
+
+
+def table_3_1(out: Path, seed: int = 0, progress: bool = True, levelled: bool = True) -> list:
     """Run the six starts of Table 3.1 on the p2at_met-like set (generated under ``out`` if
     missing) and return one row per start beside the thesis' numbers."""
     from bubble_explore import sim
@@ -337,7 +355,7 @@ def table_3_1(out: Path, seed: int = 0, progress: bool = True) -> list:
         generate_p2at_met(root, seed=seed, progress=progress)
     truth = sim.planetary(seed=seed)
     dw = DatasetWorld(root / "p2at_met", truth=truth)
-    cfg = p2at_config()
+    cfg = p2at_config(levelled=levelled)
     rows = []
     for (tx, ty), area, places, length in THESIS_TABLE_3_1:
         x, y = tx + THESIS_OFFSET[0], ty + THESIS_OFFSET[1]
@@ -357,14 +375,42 @@ def table_3_1(out: Path, seed: int = 0, progress: bool = True) -> list:
                     "places": m["places"],
                     "visits": m["visits"],
                     "path_m": m["path_length_m"],
+                    "forward_path_m": forward_path_m(res.runs[0].explorer),
                 },
+                "scans": "levelled" if levelled else "sensor frame",
             }
         )
-        sub = out / f"start_{len(rows)}"
+        sub = out / f"start_{len(rows)}{'' if levelled else '_sensor_frame'}"
         sub.mkdir(parents=True, exist_ok=True)
         res.graph.save(sub / "map")
         save_figures(sub, res, dw, f"p2at_met-like from thesis start ({tx}, {ty})")
     return rows
+
+
+def table_3_1_markdown(rows: list) -> str:
+    lines = [
+        "| scans | thesis start | thesis m2 | ours m2 (thesis-style) | ours true m2 | "
+        "thesis places | our places (visits) | thesis path m | our forward path m | "
+        "our path m (with back-tracking) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        t, o = r["thesis"], r["ours"]
+        lines.append(
+            f"| {r['scans']} | {tuple(r['thesis_start'])} | {t['area_m2']} | "
+            f"{o['area_m2']:.0f} | {o['true_area_m2']:.0f} | {t['places']} | "
+            f"{o['places']} ({o['visits']}) | {t['path_m']} | {o['forward_path_m']:.0f} | "
+            f"{o['path_m']:.0f} |"
+        )
+    lines += [
+        "",
+        "The thesis' path is places x 20 m (720 = 36 x 20, 640 = 32 x 20, 600 = 30 x 20): it "
+        "counts the forward moves only. 'our forward path' counts the same; 'our path' adds "
+        "every back-track move of the depth-first traversal. Moves are capped so the target "
+        "stays inside the set's served area (within 1.5 spacings of a recorded location, "
+        "inside its hull grown by half a spacing), whose edge is a wall in the bubbles.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 @reproduce_app.command("table-3.1")
@@ -375,20 +421,8 @@ def reproduce_table_3_1(
     """Table 3.1: six starts on the p2at_met-like set (102 locations, nearest scan, 20 m steps):
     area, places and path length beside the thesis; Figure 3.6-like paths and graphs."""
     out.mkdir(parents=True, exist_ok=True)
-    rows = table_3_1(out, seed)
+    rows = table_3_1(out, seed) + table_3_1(out, seed, progress=False, levelled=False)
     (out / "table_3_1.json").write_text(json.dumps(rows, indent=1, default=float))
-    lines = [
-        "| thesis start | thesis m2 | ours m2 (thesis-style) | ours true m2 | thesis places | "
-        "our places (visits) | thesis path m | our path m |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        t, o = r["thesis"], r["ours"]
-        lines.append(
-            f"| {tuple(r['thesis_start'])} | {t['area_m2']} | {o['area_m2']:.0f} | "
-            f"{o['true_area_m2']:.0f} | {t['places']} | {o['places']} ({o['visits']}) | "
-            f"{t['path_m']} | {o['path_m']:.0f} |"
-        )
-    text = "\n".join(lines) + "\n"
+    text = table_3_1_markdown(rows)
     (out / "table_3_1.md").write_text(text)
     typer.echo(text)
