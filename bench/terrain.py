@@ -53,6 +53,7 @@ def main(out_dir) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     grid, bubbles = _bubbles()
     n_cores = os.cpu_count() or 1
+    load = os.getloadavg()[0]
     cases = {}
     for name, (b, h, pitch, roll) in bubbles.items():
 
@@ -68,9 +69,9 @@ def main(out_dir) -> dict:
         same_kind = bool(np.array_equal(sa.kind, sb.kind))
         d_theta = float(np.nanmax(np.abs(sa.theta - sb.theta)))
         d_dz = float(np.nanmax(np.abs(ea.dz - eb.dz)))
-        t_cpp = _best_of(cpp, 9, 20)
-        t_mt = _best_of(lambda: cpp(n_threads=n_cores), 9, 20)
-        t_ref = _best_of(ref, 7, 3)
+        t_cpp = _best_of(cpp, 30, 5)
+        t_mt = _best_of(lambda: cpp(n_threads=n_cores), 30, 5)
+        t_ref = _best_of(ref, 15, 1)
         cases[name] = dict(
             shape=list(b.ranges.shape),
             cpp_ms=1e3 * t_cpp,
@@ -92,6 +93,7 @@ def main(out_dir) -> dict:
         machine=platform.machine(),
         processor=platform.processor(),
         target_speedup=20.0,
+        load_average_1min=load,
         cases=cases,
     )
     (out_dir / "terrain.json").write_text(json.dumps(res, indent=1))
@@ -100,7 +102,9 @@ def main(out_dir) -> dict:
         "",
         "Slope map + elevation map of a 1000 x 56 bubble (0.36 deg pans, tilts -30..-2.5 deg),",
         "C++ core (through the Python wrapper) against a vectorized numpy implementation of the",
-        "same method, same process, same data; best of several runs. Target: >= 20x.",
+        "same method, same process, same data; best of several runs (C++ 30 x 5 calls, numpy",
+        f"15 x 1 call). Target: >= 20x. Load average when run: {load:.1f} on {n_cores} cores (a",
+        "shared machine: both sides are timed in the same process, interleaved by case).",
         "",
         "| bubble | numpy ms | C++ 1 thread ms | speed-up | C++ all cores ms | speed-up | "
         "same kinds | max theta diff (rad) |",
