@@ -3,6 +3,8 @@
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
 
+#include <memory>
+
 #include "bindings.hpp"
 #include "bubble/directions.hpp"
 
@@ -21,6 +23,15 @@ Eigen::MatrixXd ToMatrix(const std::vector<Direction>& v) {
             d.pieces, static_cast<int>(d.status), d.extension_row;
     }
     return out;
+}
+
+// A (n_tilt, n_pan) numpy view of a result's row-major matrix, owned by the result object.
+template <typename M>
+pybind11::array View(const pybind11::object& owner, M& m) {
+    using T = typename M::Scalar;
+    return pybind11::array_t<T>(
+        {static_cast<pybind11::ssize_t>(m.rows()), static_cast<pybind11::ssize_t>(m.cols())},
+        m.data(), owner);
 }
 
 }  // namespace
@@ -44,6 +55,39 @@ void bind_directions(pybind11::module_& m) {
         .def_readwrite("step_height", &DirectionParams::step_height)
         .def_readwrite("connectivity", &DirectionParams::connectivity);
 
+    // The result stays in C++; its arrays are numpy views of its buffers (no copies), made on
+    // access, each keeping the result alive.
+    py::class_<DirectionsResult>(m, "_DirectionsResult")
+        .def_property_readonly("tau1",
+                               [](py::object self) {
+                                   auto& r = self.cast<DirectionsResult&>();
+                                   return py::array_t<double>(
+                                       {static_cast<py::ssize_t>(r.tau1.size())}, r.tau1.data(),
+                                       self);
+                               })
+        .def_property_readonly(
+            "explored",
+            [](py::object self) { return View(self, self.cast<DirectionsResult&>().explored); })
+        .def_property_readonly(
+            "blocked",
+            [](py::object self) { return View(self, self.cast<DirectionsResult&>().blocked); })
+        .def_property_readonly(
+            "binary",
+            [](py::object self) { return View(self, self.cast<DirectionsResult&>().binary); })
+        .def_property_readonly(
+            "labels",
+            [](py::object self) { return View(self, self.cast<DirectionsResult&>().labels); })
+        .def_readonly("num_components", &DirectionsResult::num_components)
+        .def_readonly("horizon_row", &DirectionsResult::horizon_row)
+        .def_readonly("open_range", &DirectionsResult::open_range)
+        .def_readonly("sensor_height", &DirectionsResult::sensor_height)
+        .def_property_readonly("directions",
+                               [](const DirectionsResult& r) { return ToMatrix(r.directions); })
+        .def_property_readonly("narrow",
+                               [](const DirectionsResult& r) { return ToMatrix(r.narrow); })
+        .def_property_readonly("inaccessible",
+                               [](const DirectionsResult& r) { return ToMatrix(r.inaccessible); });
+
     m.def(
         "_find_directions",
         [](const BubbleGrid& grid, const Eigen::Ref<const Surface>& ranges,
@@ -56,33 +100,12 @@ void bind_directions(pybind11::module_& m) {
                     throw std::invalid_argument("traversable must be a 1-D array of flags");
                 trav.assign(traversable->data(), traversable->data() + traversable->size());
             }
-            auto* res = new DirectionsResult();
-            py::capsule owner(res, [](void* p) { delete static_cast<DirectionsResult*>(p); });
+            auto res = std::make_unique<DirectionsResult>();
             {
                 py::gil_scoped_release release;
                 *res = FindDirections(grid, ranges, params, traversable ? &trav : nullptr);
             }
-            // The arrays view the result's buffers (no copies); the capsule frees it.
-            const py::ssize_t nt = res->binary.rows(), np = res->binary.cols();
-            auto view = [&](auto& m) {
-                using T = std::remove_reference_t<decltype(*m.data())>;
-                return py::array_t<T>({nt, np}, m.data(), owner);
-            };
-            py::dict out;
-            out["tau1"] = py::array_t<double>({static_cast<py::ssize_t>(res->tau1.size())},
-                                              res->tau1.data(), owner);
-            out["explored"] = view(res->explored);
-            out["blocked"] = view(res->blocked);
-            out["binary"] = view(res->binary);
-            out["labels"] = view(res->labels);
-            out["num_components"] = res->num_components;
-            out["horizon_row"] = res->horizon_row;
-            out["open_range"] = res->open_range;
-            out["sensor_height"] = res->sensor_height;
-            out["directions"] = ToMatrix(res->directions);
-            out["narrow"] = ToMatrix(res->narrow);
-            out["inaccessible"] = ToMatrix(res->inaccessible);
-            return out;
+            return res;
         },
         py::arg("grid"), py::arg("ranges"), py::arg("params"), py::arg("traversable") = py::none());
 }

@@ -1,13 +1,28 @@
 // Local exploration directions (thesis 3.2.1).
+//
+// Work per call: one pass over the part at or below f_H for the per-parallel statistics, one
+// fused pass for the binarization kappa and the obstacle-below test (rows walked upwards, a
+// per-column running minimum), OpenCV's labelling written straight into the result, and one pass
+// over the labels that compacts them and records each component as runs of cells along the
+// parallels. Component sums then come from prefix sums over the runs, not from single cells.
 #include "bubble/directions.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <opencv2/core.hpp>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <stdexcept>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define BUBBLE_AVX2 1
+#else
+#define BUBBLE_AVX2 0
+#endif
 
 namespace bubble {
 
@@ -16,6 +31,7 @@ namespace {
 constexpr double kTwoPi = 2.0 * M_PI;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kTiltEps = 1e-9;
 
 [[noreturn]] void Fail(const std::string& what) {
     throw std::invalid_argument("FindDirections: " + what);
@@ -42,10 +58,216 @@ void CheckParams(const DirectionParams& p) {
     if (!err.str().empty()) Fail(err.str());
 }
 
+// Sums of one parallel's finite cells relative to rf (its first finite value, so that a
+// constant parallel gets tau_1 equal to that value exactly), its +inf count, its largest finite
+// range and whether any cell is negative. Four partial sums, cell k in lane k mod 4 (the tail
+// in lane 0), combined as (l0 + l1) + (l2 + l3): the AVX2 and the scalar forms agree bit for bit.
+struct RowSums {
+    double s1 = 0.0, s2 = 0.0, max = -kInf;
+    int finite = 0, inf = 0;
+    bool negative = false;
+};
+
+struct Lanes {
+    double a1[4] = {0, 0, 0, 0}, a2[4] = {0, 0, 0, 0}, am[4] = {-kInf, -kInf, -kInf, -kInf};
+    long cf[4] = {0, 0, 0, 0}, ci[4] = {0, 0, 0, 0};
+    bool neg = false;
+};
+
+inline void SumCell(double r, double rf, int q, Lanes& l) {
+    const bool fin = r < kInf && r > -kInf;
+    const double d = fin ? r - rf : 0.0;
+    l.a1[q] += d;
+    l.a2[q] += d * d;
+    l.cf[q] += fin;
+    l.ci[q] += r == kInf;
+    l.am[q] = std::max(l.am[q], fin ? r : -kInf);
+    l.neg |= r < 0.0;
+}
+
+RowSums Combine(const Lanes& l) {
+    RowSums s;
+    s.s1 = (l.a1[0] + l.a1[1]) + (l.a1[2] + l.a1[3]);
+    s.s2 = (l.a2[0] + l.a2[1]) + (l.a2[2] + l.a2[3]);
+    s.max = std::max(std::max(l.am[0], l.am[1]), std::max(l.am[2], l.am[3]));
+    s.finite = static_cast<int>(l.cf[0] + l.cf[1] + l.cf[2] + l.cf[3]);
+    s.inf = static_cast<int>(l.ci[0] + l.ci[1] + l.ci[2] + l.ci[3]);
+    s.negative = l.neg;
+    return s;
+}
+
+RowSums SumRowScalar(const double* row, int n, double rf) {
+    Lanes l;
+    int k = 0;
+    for (; k + 4 <= n; k += 4)
+        for (int q = 0; q < 4; ++q) SumCell(row[k + q], rf, q, l);
+    for (; k < n; ++k) SumCell(row[k], rf, 0, l);
+    return Combine(l);
+}
+
+// kappa (3.1) on one parallel and the obstacle update for the parallels above. Comparisons with
+// NaN are false and +inf > tau_1, so no class tests are needed: explored rho <= tau_1 (finite
+// only), blocked when the nearest obstacle below is closer than tau_1, a candidate otherwise if
+// measured. A row without tau_1 (NaN, no valid cell) gets no flag. Obstacles: finite hits with
+// rho sin(f2) > floor_z (sj = 0, floor_z = -inf without a ground model).
+inline void BinarizeCell(double r, double t1, double sj, double floor_z, double& nearest,
+                         std::uint8_t& ex, std::uint8_t& bl, std::uint8_t& bi) {
+    const double nb = nearest;
+    const std::uint8_t e = r <= t1;
+    const std::uint8_t b = nb < t1;
+    ex = e;
+    bl = b;
+    bi = static_cast<std::uint8_t>((r == r) & !e & !b);
+    const bool obst = r < kInf && r * sj > floor_z;
+    nearest = obst && r < nb ? r : nb;
+}
+
+void BinarizeRowScalar(const double* row, int n, double t1, double sj, double floor_z,
+                       double* nearest, std::uint8_t* ex, std::uint8_t* bl, std::uint8_t* bi) {
+    for (int k = 0; k < n; ++k)
+        BinarizeCell(row[k], t1, sj, floor_z, nearest[k], ex[k], bl[k], bi[k]);
+}
+
+bool AnyNegativeScalar(const double* row, int n) {
+    bool neg = false;
+    for (int k = 0; k < n; ++k) neg |= row[k] < 0.0;
+    return neg;
+}
+
+#if BUBBLE_AVX2
+// The same kernels four cells at a time (AVX2; the build targets plain x86-64, so they are
+// picked at run time). Ordered comparisons are false with NaN, as in the scalar form.
+__attribute__((target("avx2"))) RowSums SumRowAvx2(const double* row, int n, double rf) {
+    const __m256d zero = _mm256_setzero_pd(), inf = _mm256_set1_pd(kInf);
+    const __m256d ref = _mm256_set1_pd(rf);
+    __m256d a1 = zero, a2 = zero, am = _mm256_set1_pd(-kInf), neg = zero;
+    __m256i cf = _mm256_setzero_si256(), ci = _mm256_setzero_si256();
+    int k = 0;
+    for (; k + 4 <= n; k += 4) {
+        const __m256d r = _mm256_loadu_pd(row + k);
+        const __m256d fin = _mm256_cmp_pd(_mm256_sub_pd(r, r), zero, _CMP_EQ_OQ);
+        const __m256d d = _mm256_and_pd(_mm256_sub_pd(r, ref), fin);
+        a1 = _mm256_add_pd(a1, d);
+        a2 = _mm256_add_pd(a2, _mm256_mul_pd(d, d));
+        cf = _mm256_sub_epi64(cf, _mm256_castpd_si256(fin));
+        ci = _mm256_sub_epi64(ci, _mm256_castpd_si256(_mm256_cmp_pd(r, inf, _CMP_EQ_OQ)));
+        // max(x, am) is (x > am ? x : am) = std::max(am, x): one max on the dependency chain.
+        am = _mm256_max_pd(_mm256_blendv_pd(_mm256_set1_pd(-kInf), r, fin), am);
+        neg = _mm256_or_pd(neg, _mm256_cmp_pd(r, zero, _CMP_LT_OQ));
+    }
+    Lanes l;
+    _mm256_storeu_pd(l.a1, a1);
+    _mm256_storeu_pd(l.a2, a2);
+    _mm256_storeu_pd(l.am, am);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(l.cf), cf);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(l.ci), ci);
+    l.neg = _mm256_movemask_pd(neg) != 0;
+    for (; k < n; ++k) SumCell(row[k], rf, 0, l);
+    return Combine(l);
+}
+
+// Bytes 0 / 1 of four flags from a 4-bit mask.
+constexpr std::uint32_t kFlagBytes[16] = {
+    0x00000000, 0x00000001, 0x00000100, 0x00000101, 0x00010000, 0x00010001, 0x00010100, 0x00010101,
+    0x01000000, 0x01000001, 0x01000100, 0x01000101, 0x01010000, 0x01010001, 0x01010100, 0x01010101};
+
+inline void StoreFlags(std::uint8_t* p, int mask) { std::memcpy(p, &kFlagBytes[mask], 4); }
+
+__attribute__((target("avx2"))) void BinarizeRowAvx2(const double* row, int n, double t1, double sj,
+                                                     double floor_z, double* nearest,
+                                                     std::uint8_t* ex, std::uint8_t* bl,
+                                                     std::uint8_t* bi) {
+    const __m256d tau = _mm256_set1_pd(t1), s = _mm256_set1_pd(sj);
+    const __m256d fz = _mm256_set1_pd(floor_z), inf = _mm256_set1_pd(kInf);
+    int k = 0;
+    for (; k + 4 <= n; k += 4) {
+        const __m256d r = _mm256_loadu_pd(row + k);
+        const __m256d nb = _mm256_loadu_pd(nearest + k);
+        const int e = _mm256_movemask_pd(_mm256_cmp_pd(r, tau, _CMP_LE_OQ));
+        const int b = _mm256_movemask_pd(_mm256_cmp_pd(nb, tau, _CMP_LT_OQ));
+        const int v = _mm256_movemask_pd(_mm256_cmp_pd(r, r, _CMP_EQ_OQ));
+        StoreFlags(ex + k, e);
+        StoreFlags(bl + k, b);
+        StoreFlags(bi + k, v & ~(e | b));
+        const __m256d obst =
+            _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(r, inf, _CMP_LT_OQ),
+                                        _mm256_cmp_pd(_mm256_mul_pd(r, s), fz, _CMP_GT_OQ)),
+                          _mm256_cmp_pd(r, nb, _CMP_LT_OQ));
+        _mm256_storeu_pd(nearest + k, _mm256_blendv_pd(nb, r, obst));
+    }
+    for (; k < n; ++k) BinarizeCell(row[k], t1, sj, floor_z, nearest[k], ex[k], bl[k], bi[k]);
+}
+
+__attribute__((target("avx2"))) bool AnyNegativeAvx2(const double* row, int n) {
+    const __m256d zero = _mm256_setzero_pd();
+    __m256d neg = zero;
+    int k = 0;
+    for (; k + 4 <= n; k += 4)
+        neg = _mm256_or_pd(neg, _mm256_cmp_pd(_mm256_loadu_pd(row + k), zero, _CMP_LT_OQ));
+    return _mm256_movemask_pd(neg) != 0 || AnyNegativeScalar(row + k, n - k);
+}
+
+bool HasAvx2() {
+    static const bool avx2 = __builtin_cpu_supports("avx2");
+    return avx2;
+}
+
+RowSums SumRow(const double* row, int n, double rf) {
+    return HasAvx2() ? SumRowAvx2(row, n, rf) : SumRowScalar(row, n, rf);
+}
+void BinarizeRow(const double* row, int n, double t1, double sj, double floor_z, double* nearest,
+                 std::uint8_t* ex, std::uint8_t* bl, std::uint8_t* bi) {
+    if (HasAvx2())
+        BinarizeRowAvx2(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
+    else
+        BinarizeRowScalar(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
+}
+bool AnyNegative(const double* row, int n) {
+    return HasAvx2() ? AnyNegativeAvx2(row, n) : AnyNegativeScalar(row, n);
+}
+#else
+RowSums SumRow(const double* row, int n, double rf) { return SumRowScalar(row, n, rf); }
+void BinarizeRow(const double* row, int n, double t1, double sj, double floor_z, double* nearest,
+                 std::uint8_t* ex, std::uint8_t* bl, std::uint8_t* bi) {
+    BinarizeRowScalar(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
+}
+bool AnyNegative(const double* row, int n) { return AnyNegativeScalar(row, n); }
+#endif
+
+// First k' >= k with flags[k'] set (flags are 0 / 1 bytes), or n; eight flags per step.
+int NextSet(const std::uint8_t* flags, int k, int n) {
+#if __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    for (; k + 8 <= n; k += 8) {
+        std::uint64_t w;
+        std::memcpy(&w, flags + k, sizeof w);
+        if (w != 0) return k + __builtin_ctzll(w) / 8;  // the first byte is the lowest
+    }
+#endif
+    while (k < n && flags[k] == 0) ++k;
+    return k;
+}
+
+// First k' >= k with flags[k'] clear, or n.
+int NextClear(const std::uint8_t* flags, int k, int n) {
+#if __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    for (; k + 8 <= n; k += 8) {
+        std::uint64_t w;
+        std::memcpy(&w, flags + k, sizeof w);
+        w ^= 0x0101010101010101ull;
+        if (w != 0) return k + __builtin_ctzll(w) / 8;
+    }
+#endif
+    while (k < n && flags[k] != 0) ++k;
+    return k;
+}
+
 // Union-find over component labels, for merging across the pan seam.
 struct Dsu {
     std::vector<int> parent;
-    explicit Dsu(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+    void Reset(int n) {
+        parent.resize(n);
+        std::iota(parent.begin(), parent.end(), 0);
+    }
     int Find(int a) {
         while (parent[a] != a) a = parent[a] = parent[parent[a]];
         return a;
@@ -57,11 +279,111 @@ struct Dsu {
     }
 };
 
-double Median(std::vector<double> v) {
-    const auto mid = v.begin() + static_cast<long>(v.size() / 2);
-    std::nth_element(v.begin(), mid, v.end());
-    return *mid;
+// cos / sin of k pan steps by the angle-addition recurrence, re-anchored every 32 steps, and
+// their prefix sums (sum over a run of pans = difference of two entries). Cached per n_pan.
+struct PanTables {
+    int n = 0;
+    std::vector<double> cos, sin, cum_cos, cum_sin;
+    void Build(int np, double step) {
+        n = np;
+        cos.resize(np);
+        sin.resize(np);
+        const double cs = std::cos(step), sn = std::sin(step);
+        for (int k = 0; k < np; ++k) {
+            if (k % 32 == 0) {
+                cos[k] = std::cos(k * step);
+                sin[k] = std::sin(k * step);
+            } else {
+                cos[k] = cos[k - 1] * cs - sin[k - 1] * sn;
+                sin[k] = sin[k - 1] * cs + cos[k - 1] * sn;
+            }
+        }
+        cum_cos.assign(np + 1, 0.0);
+        cum_sin.assign(np + 1, 0.0);
+        for (int k = 0; k < np; ++k) {
+            cum_cos[k + 1] = cum_cos[k] + cos[k];
+            cum_sin[k + 1] = cum_sin[k] + sin[k];
+        }
+    }
+};
+
+// sin / cos of the tilts, cached per grid.
+struct TiltTables {
+    int n = -1;
+    double lo = kNaN, hi = kNaN;
+    std::vector<double> tilt, sin, cos;
+    void Build(const BubbleGrid& g) {
+        n = g.n_tilt();
+        lo = g.tilt_min();
+        hi = g.tilt_max();
+        tilt.resize(n);
+        sin.resize(n);
+        cos.resize(n);
+        for (int j = 0; j < n; ++j) {
+            tilt[j] = g.tilt(j);
+            sin[j] = std::sin(tilt[j]);
+            cos[j] = std::cos(tilt[j]);
+        }
+    }
+    bool Matches(const BubbleGrid& g) const {
+        return n == g.n_tilt() && lo == g.tilt_min() && hi == g.tilt_max();
+    }
+};
+
+// A run of cells of one component along a parallel: pans k0 .. k0 + len - 1 on row j.
+struct Run {
+    int j, k0, len;
+};
+
+// Per-piece sums of a component: sum of cos / sin of the pans relative to the reference column,
+// of the tilts, the cell count and the cells on the extension parallel.
+struct Acc {
+    double sc = 0.0, ss = 0.0, st = 0.0;
+    int n = 0, ext = 0;
+    long rows = 0;  // sum of the cells' row indices (exact)
+};
+
+// A range of pan offsets [lo, hi) from the component's start that belongs to one piece.
+struct Interval {
+    int lo, hi, piece;
+};
+
+// Buffers reused across calls on the same thread (no allocation once warm).
+struct Scratch {
+    PanTables pan;
+    TiltTables tilt;
+    std::vector<double> nearest, ref, heights;
+    std::vector<RowSums> sums;
+    std::vector<int> remap, raw_to_comp, run_comp, comp_start, order;
+    std::vector<Run> runs, sorted;
+    std::vector<Acc> acc;
+    std::vector<Interval> intervals;
+    Dsu dsu;
+};
+
+Scratch& ThreadScratch() {
+    thread_local Scratch s;
+    return s;
 }
+
+// OpenCV labels in parallel stripes when it has several threads; on a bubble-sized image the
+// hand-off to the pool costs more than the labelling, and on a loaded machine it waits for a busy
+// core. OpenCV runs a parallel_for_ nested in another one serially, on the calling thread, so the
+// labelling is done inside a one-stripe parallel_for_.
+class SerialLabel : public cv::ParallelLoopBody {
+  public:
+    SerialLabel(const cv::Mat& bin, cv::Mat& lab, int connectivity, int& n)
+        : bin_(bin), lab_(lab), connectivity_(connectivity), n_(n) {}
+    void operator()(const cv::Range&) const override {
+        n_ = cv::connectedComponents(bin_, lab_, connectivity_, CV_32S);
+    }
+
+  private:
+    const cv::Mat& bin_;
+    cv::Mat& lab_;
+    int connectivity_;
+    int& n_;
+};
 
 }  // namespace
 
@@ -82,76 +404,65 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         Fail(err.str());
     }
     CheckParams(params);
-    if (np >= 65536) Fail("n_pan must be < 65536");
     const double pan_step = grid.pan_step();
-    const Eigen::VectorXd tilts = grid.tilts();
+    Scratch& sc = ThreadScratch();
+    if (sc.pan.n != np) sc.pan.Build(np, pan_step);
+    if (!sc.tilt.Matches(grid)) sc.tilt.Build(grid);
+    const std::vector<double>& tilts = sc.tilt.tilt;
+    const std::vector<double>& sin_t = sc.tilt.sin;
+    const std::vector<double>& cos_t = sc.tilt.cos;
+    auto row_ptr = [&](int j) {
+        return ranges.data() + static_cast<std::ptrdiff_t>(j) * ranges.outerStride();
+    };
 
     DirectionsResult out;
-    // One pass: per parallel the finite cells' sums relative to the first finite value (so that
-    // a constant parallel gets tau_1 equal to that value exactly), its +inf count, and the
-    // bubble's largest finite range.
-    std::vector<double> ref(nt, kNaN), sum(nt, 0.0), sum2(nt, 0.0);
-    std::vector<int> n_fin(nt, 0), n_inf(nt, 0);
-    double max_finite = -kInf;
-    bool negative = false;
     // Only the part of the bubble at or below f_H is considered (3.2.1): the parallels above it
     // get no tau_1, are never candidates and block nothing below.
-    const double tilt_eps = 1e-9;
     int na = 0;
-    while (na < nt && tilts[na] <= params.f_h + tilt_eps) ++na;
-    for (int j = 0; j < na; ++j) {
-        const double* row = ranges.row(j).data();
-        int first = 0;
-        while (first < np && !std::isfinite(row[first])) ++first;
-        const double rf = first < np ? row[first] : kNaN;
-        // Branch-free accumulation (cells are a mix of finite, NaN and +inf), four partial sums
-        // to break the dependency chains.
-        double a1[4] = {0, 0, 0, 0}, a2[4] = {0, 0, 0, 0}, am[4] = {-kInf, -kInf, -kInf, -kInf};
-        int cf[4] = {0, 0, 0, 0}, ci[4] = {0, 0, 0, 0};
-        bool neg = false;
-        int k = 0;
-        for (; k + 4 <= np; k += 4) {
-            for (int q = 0; q < 4; ++q) {
-                const double r = row[k + q];
-                const bool fin = r < kInf && r > -kInf;
-                const double d = fin ? r - rf : 0.0;
-                a1[q] += d;
-                a2[q] += d * d;
-                cf[q] += fin;
-                ci[q] += r == kInf;
-                am[q] = std::max(am[q], fin ? r : -kInf);
-                neg |= r < 0.0;
+    while (na < nt && tilts[na] <= params.f_h + kTiltEps) ++na;
+
+    // Ground model for the blocking rule: the median of -rho sin(f2) over the lowest downward
+    // parallel with a finite cell (the median of rho scaled by -sin(f2) > 0 is the same cell).
+    out.sensor_height = kNaN;
+    if (params.block_rule == BlockRule::kGroundAware) {
+        if (!std::isnan(params.sensor_height)) {
+            out.sensor_height = params.sensor_height;
+        } else {
+            for (int j = 0; j < nt && tilts[j] < -kTiltEps; ++j) {
+                const double* row = row_ptr(j);
+                sc.heights.clear();
+                for (int k = 0; k < np; ++k)
+                    if (std::isfinite(row[k])) sc.heights.push_back(row[k]);
+                if (sc.heights.empty()) continue;
+                const auto mid = sc.heights.begin() + static_cast<long>(sc.heights.size() / 2);
+                std::nth_element(sc.heights.begin(), mid, sc.heights.end());
+                out.sensor_height = -*mid * std::sin(tilts[j]);
+                break;
             }
         }
-        for (; k < np; ++k) {
-            const double r = row[k];
-            const bool fin = r < kInf && r > -kInf;
-            const double d = fin ? r - rf : 0.0;
-            a1[0] += d;
-            a2[0] += d * d;
-            cf[0] += fin;
-            ci[0] += r == kInf;
-            am[0] = std::max(am[0], fin ? r : -kInf);
-            neg |= r < 0.0;
-        }
-        const double s1 = (a1[0] + a1[1]) + (a1[2] + a1[3]);
-        const double s2 = (a2[0] + a2[1]) + (a2[2] + a2[3]);
-        const double mx = std::max(std::max(am[0], am[1]), std::max(am[2], am[3]));
-        const int nf = cf[0] + cf[1] + cf[2] + cf[3], ni = ci[0] + ci[1] + ci[2] + ci[3];
-        max_finite = std::max(max_finite, mx);
-        negative |= neg;
-        ref[j] = rf;
-        sum[j] = s1;
-        sum2[j] = s2;
-        n_fin[j] = nf;
-        n_inf[j] = ni;
     }
-    for (int j = na; j < nt && !negative; ++j)
-        for (int k = 0; k < np; ++k) negative |= ranges(j, k) < 0.0;
+    const bool ground_model = !std::isnan(out.sensor_height);
+    const double floor_z = ground_model ? -out.sensor_height + params.step_height : -kInf;
+
+    // Pass 1: per-parallel sums (rows at or below f_H), the negative-range check elsewhere.
+    sc.sums.resize(nt);
+    sc.ref.assign(nt, kNaN);
+    double max_finite = -kInf;
+    bool negative = false;
+    for (int j = 0; j < na; ++j) {
+        const double* row = row_ptr(j);
+        int first = 0;
+        while (first < np && !std::isfinite(row[first])) ++first;
+        sc.ref[j] = first < np ? row[first] : kNaN;
+        sc.sums[j] = SumRow(row, np, sc.ref[j]);
+        max_finite = std::max(max_finite, sc.sums[j].max);
+        negative |= sc.sums[j].negative;
+    }
+    for (int j = na; j < nt && !negative; ++j) negative |= AnyNegative(row_ptr(j), np);
     if (negative) Fail("ranges must be >= 0 (or NaN / +inf)");
-    if (std::all_of(n_fin.begin(), n_fin.end(), [](int n) { return n == 0; }) &&
-        std::all_of(n_inf.begin(), n_inf.end(), [](int n) { return n == 0; }))
-        Fail("the bubble has no valid cell (all NaN) at or below f_H");
+    bool any_valid = false;
+    for (int j = 0; j < na; ++j) any_valid |= sc.sums[j].finite + sc.sums[j].inf > 0;
+    if (!any_valid) Fail("the bubble has no valid cell (all NaN) at or below f_H");
     // open_range: what +inf stands for in the statistics and the utility.
     out.open_range = !std::isnan(params.open_range) ? params.open_range
                      : std::isfinite(max_finite)    ? max_finite
@@ -161,136 +472,111 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
 
     // tau_1 = mu + sigma along each parallel over its valid cells (+inf as open_range).
     out.tau1 = Eigen::VectorXd::Constant(nt, kNaN);
-    for (int j = 0; j < nt; ++j) {
-        const int n = n_fin[j] + n_inf[j];
+    for (int j = 0; j < na; ++j) {
+        const RowSums& s = sc.sums[j];
+        const int n = s.finite + s.inf;
         if (n == 0) continue;
-        const double rf = n_fin[j] > 0 ? ref[j] : open_range;
+        const double rf = s.finite > 0 ? sc.ref[j] : open_range;
         const double di = open_range - rf;
-        const double s1 = sum[j] + n_inf[j] * di, s2 = sum2[j] + n_inf[j] * di * di;
+        const double s1 = s.s1 + s.inf * di, s2 = s.s2 + s.inf * di * di;
         const double mean_dev = s1 / n;
         const double var = std::max(0.0, s2 / n - mean_dev * mean_dev);
         out.tau1[j] = rf + mean_dev + std::sqrt(var);
     }
 
-    // Ground model for the blocking rule.
-    out.sensor_height = kNaN;
-    if (params.block_rule == BlockRule::kGroundAware) {
-        if (!std::isnan(params.sensor_height)) {
-            out.sensor_height = params.sensor_height;
-        } else {
-            for (int j = 0; j < nt && std::isnan(out.sensor_height); ++j) {
-                if (!(tilts[j] < -1e-9)) break;
-                std::vector<double> h;
-                for (int k = 0; k < np; ++k) {
-                    const double r = ranges(j, k);
-                    if (std::isfinite(r)) h.push_back(-r * std::sin(tilts[j]));
-                }
-                if (!h.empty()) out.sensor_height = Median(std::move(h));
-            }
-        }
-    }
-    const bool ground_model = !std::isnan(out.sensor_height);
-    const double floor_z = -out.sensor_height + params.step_height;
-
     // Usable parallels: at or below f_H with a valid cell. nu is measured on the one nearest
     // f2 = 0 (the horizon), i.e. the highest usable parallel when the scan stops below it.
     for (int j = 0; j < na; ++j) {
         if (std::isnan(out.tau1[j])) continue;
-        if (out.horizon_row < 0 || std::abs(tilts[j]) < std::abs(tilts[out.horizon_row]) - tilt_eps)
+        if (out.horizon_row < 0 || std::abs(tilts[j]) < std::abs(tilts[out.horizon_row]) - kTiltEps)
             out.horizon_row = j;
     }
     const int hr = out.horizon_row;
 
-    // Binarization kappa (3.1).
-    out.explored = Mask::Zero(nt, np);
-    out.blocked = Mask::Zero(nt, np);
-    out.binary = Mask::Zero(nt, np);
-    // Per column: smallest range of an obstacle cell below the current row and its horizontal
-    // distance; rows are walked upwards, row-major, for cache locality.
-    std::vector<double> nearest(np, kInf);
+    // Pass 2: binarization kappa (3.1) with the obstacle-below rule, rows walked upwards with the
+    // nearest obstacle range per column. Parallels above f_H are all zero.
+    out.explored.resize(nt, np);
+    out.blocked.resize(nt, np);
+    out.binary.resize(nt, np);
+    out.labels.resize(nt, np);
+    out.explored.bottomRows(nt - na).setZero();
+    out.blocked.bottomRows(nt - na).setZero();
+    out.binary.bottomRows(nt - na).setZero();
+    out.labels.bottomRows(nt - na).setZero();
+    sc.nearest.assign(np, kInf);
     for (int j = 0; j < na; ++j) {
-        const double* row = ranges.row(j).data();
-        const double t1 = out.tau1[j];
-        const double sj = std::sin(tilts[j]);
-        const bool accessible = tilts[j] <= params.f_h + tilt_eps && !std::isnan(t1);
-        std::uint8_t* ex = out.explored.row(j).data();
-        std::uint8_t* bl = out.blocked.row(j).data();
-        std::uint8_t* bi = out.binary.row(j).data();
-        // Comparisons with NaN are false and +inf > tau_1, so no class tests are needed:
-        // explored rho <= tau_1 (finite only), blocked by an obstacle below closer than tau_1.
-        if (accessible) {
-            for (int k = 0; k < np; ++k) {
-                const double r = row[k];
-                const double nb = nearest[k];
-                const std::uint8_t e = r <= t1;
-                const std::uint8_t b = nb < t1;
-                ex[k] = e;
-                bl[k] = b;
-                bi[k] = static_cast<std::uint8_t>((r == r) & !e & !b);
-                const bool obst = r < kInf && (!ground_model || r * sj > floor_z);
-                nearest[k] = obst && r < nb ? r : nb;
-            }
-        } else {
-            for (int k = 0; k < np; ++k) {
-                const double r = row[k];
-                const bool obst = r < kInf && (!ground_model || r * sj > floor_z);
-                if (obst && r < nearest[k]) nearest[k] = r;
-            }
-        }
+        BinarizeRow(row_ptr(j), np, out.tau1[j], ground_model ? sin_t[j] : 0.0, floor_z,
+                    sc.nearest.data(), out.explored.row(j).data(), out.blocked.row(j).data(),
+                    out.binary.row(j).data());
     }
 
-    // Connected components (OpenCV), then merged across the seam between pan n-1 and pan 0.
-    cv::Mat lab;
+    // Connected components (OpenCV), written into the result's label buffer, then merged across
+    // the seam between pan n-1 and pan 0.
     int n_raw = 1;
     if (na > 0) {
-        cv::Mat bin(na, np, CV_8U, out.binary.data());
-        n_raw = cv::connectedComponents(bin, lab, params.connectivity, CV_32S);
+        const cv::Mat bin(na, np, CV_8U, out.binary.data());
+        cv::Mat lab(na, np, CV_32S, out.labels.data());
+        cv::parallel_for_(cv::Range(0, 1), SerialLabel(bin, lab, params.connectivity, n_raw));
+        if (lab.data != reinterpret_cast<uchar*>(out.labels.data())) {  // not expected
+            cv::Mat dst(na, np, CV_32S, out.labels.data());
+            lab.copyTo(dst);
+        }
     }
-    Dsu dsu(n_raw);
+    Dsu& dsu = sc.dsu;
+    dsu.Reset(n_raw);
     for (int j = 0; j < na; ++j) {
-        const int a = lab.at<int>(j, np - 1);
+        const int a = out.labels(j, np - 1);
         if (a == 0) continue;
         for (int dj = -1; dj <= 1; ++dj) {
             if (dj != 0 && params.connectivity == 4) continue;
             const int jj = j + dj;
             if (jj < 0 || jj >= na) continue;
-            const int b = lab.at<int>(jj, 0);
+            const int b = out.labels(jj, 0);
             if (b != 0) dsu.Unite(a, b);
         }
     }
-    // Compact labels 1..M in row-major order of first appearance.
-    std::vector<int> remap(n_raw, -1);
-    remap[0] = 0;
+    // Compact labels 1..M in row-major order of first appearance, in place, and record each
+    // component's runs along the parallels (raster order).
+    sc.remap.assign(n_raw, -1);
+    sc.raw_to_comp.assign(n_raw, -1);
+    sc.remap[0] = 0;
+    sc.runs.clear();
+    sc.run_comp.clear();
     int m = 0;
-    out.labels = Labels::Zero(nt, np);
-    // Cells of each component (0-based), packed as j << 16 | k (n_pan < 65536 is checked).
-    std::vector<std::vector<int>> cells;
-    std::vector<int> raw_to_comp(n_raw, -1);
     for (int j = 0; j < na; ++j) {
-        const int* row = lab.ptr<int>(j);
-        for (int k = 0; k < np; ++k) {
-            if (row[k] == 0) continue;
-            int& c = raw_to_comp[row[k]];
+        // Runs of candidate cells in kappa; a run is connected, so it carries a single label.
+        const std::uint8_t* bin = out.binary.row(j).data();
+        std::int32_t* row = out.labels.row(j).data();
+        for (int k = NextSet(bin, 0, np); k < np; k = NextSet(bin, k, np)) {
+            const int k0 = k;
+            k = NextClear(bin, k, np);
+            const int raw = row[k0];
+            int& c = sc.raw_to_comp[raw];
             if (c < 0) {
-                const int root = dsu.Find(row[k]);
-                if (remap[root] < 0) {
-                    remap[root] = ++m;
-                    cells.emplace_back();
-                }
-                c = remap[root];
+                const int root = dsu.Find(raw);
+                if (sc.remap[root] < 0) sc.remap[root] = ++m;
+                c = sc.remap[root];
             }
-            out.labels(j, k) = c;
-            cells[c - 1].push_back(j << 16 | k);
+            std::fill(row + k0, row + k, c);
+            sc.runs.push_back({j, k0, k - k0});
+            sc.run_comp.push_back(c);
         }
     }
     out.num_components = m;
+    // Runs grouped by component (stable: raster order within a component).
+    sc.comp_start.assign(m + 2, 0);
+    for (int c : sc.run_comp) ++sc.comp_start[c + 1];
+    for (int c = 1; c <= m + 1; ++c) sc.comp_start[c] += sc.comp_start[c - 1];
+    sc.sorted.resize(sc.runs.size());
+    sc.order.assign(sc.comp_start.begin(), sc.comp_start.end());
+    for (size_t i = 0; i < sc.runs.size(); ++i) sc.sorted[sc.order[sc.run_comp[i]]++] = sc.runs[i];
 
     // Horizontal distance of whatever flanks an opening in column k on the horizon parallel.
     auto obstacle = [&](int j, double r) {
-        return std::isfinite(r) && (!ground_model || r * std::sin(tilts[j]) > floor_z);
+        return std::isfinite(r) && (!ground_model || r * sin_t[j] > floor_z);
     };
     auto flank_dist = [&](int row, int k) {
-        const double ch = std::cos(tilts[row]);
+        const double ch = cos_t[row];
         const double r = ranges(row, k);
         if (out.explored(row, k)) return r * ch;
         if (out.blocked(row, k)) {  // the nearest obstacle below
@@ -299,7 +585,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
                 const double rj = ranges(j, k);
                 if (obstacle(j, rj) && rj < best) {
                     best = rj;
-                    dist = rj * std::cos(tilts[j]);
+                    dist = rj * cos_t[j];
                 }
             }
             if (std::isfinite(dist)) return dist;
@@ -307,50 +593,94 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         return out.tau1[row] * ch;
     };
 
-    // Direction u(A), rho(b*) and phi for a set of cells. The circular mean is taken relative to
-    // a reference pan column `ref` that rotates with the world, so that rotating the bubble by k
-    // pan steps rotates u(A) by exactly k steps (ties at half a step round up).
-    // cos / sin of k pan steps by the angle-addition recurrence, re-anchored every 32 steps.
-    std::vector<double> cos_pan(np), sin_pan(np);
-    const double cs = std::cos(pan_step), sn = std::sin(pan_step);
-    for (int k = 0; k < np; ++k) {
-        if (k % 32 == 0) {
-            cos_pan[k] = std::cos(k * pan_step);
-            sin_pan[k] = std::sin(k * pan_step);
-        } else {
-            cos_pan[k] = cos_pan[k - 1] * cs - sin_pan[k - 1] * sn;
-            sin_pan[k] = sin_pan[k - 1] * cs + cos_pan[k - 1] * sn;
-        }
-    }
-    auto describe = [&](const std::vector<int>& idx, int label, int ref, int row) {
-        Direction d;
-        double sc = 0.0, ss = 0.0, st = 0.0, sr = 0.0;
-        int nr = 0;
-        for (int c : idx) {
-            const int j = c >> 16, k = c & 0xffff;
-            int rel = k - ref;
-            if (rel < 0) rel += np;
-            sc += cos_pan[rel];
-            ss += sin_pan[rel];
-            st += tilts[j];
-            if (j == row) ++d.extension_cells;
-            const double r = ranges(j, k);
-            if (!std::isnan(r)) {
-                sr += value(r);
-                ++nr;
+    // Per-piece sums over a component's runs: each run is cut at the seam of the pan offsets
+    // from `ref` and at the piece boundaries; cos / sin sums come from the prefix tables.
+    const std::vector<double>& cum_cos = sc.pan.cum_cos;
+    const std::vector<double>& cum_sin = sc.pan.cum_sin;
+    auto accumulate = [&](const Run* begin, const Run* end, int ref, int row, int pieces) {
+        sc.acc.assign(pieces, Acc{});
+        for (const Run* run = begin; run != end; ++run) {
+            int off = run->k0 - ref;
+            if (off < 0) off += np;
+            int left = run->len;
+            while (left > 0) {
+                const int seg = std::min(left, np - off);
+                const int a = off, b = off + seg;
+                for (const Interval& iv : sc.intervals) {
+                    const int lo = std::max(a, iv.lo), hi = std::min(b, iv.hi);
+                    if (lo >= hi) continue;
+                    Acc& acc = sc.acc[iv.piece];
+                    const int cnt = hi - lo;
+                    acc.sc += cum_cos[hi] - cum_cos[lo];
+                    acc.ss += cum_sin[hi] - cum_sin[lo];
+                    acc.st += cnt * tilts[run->j];
+                    acc.rows += static_cast<long>(cnt) * run->j;
+                    acc.n += cnt;
+                    if (run->j == row) acc.ext += cnt;
+                }
+                left -= seg;
+                off = 0;
             }
         }
-        const double rel = std::atan2(ss, sc);
+    };
+    // Piece of a pan offset (the same partition as the intervals), for the rare per-cell path.
+    auto piece_of = [&](int off) {
+        for (const Interval& iv : sc.intervals)
+            if (off >= iv.lo && off < iv.hi) return iv.piece;
+        return 0;
+    };
+
+    // Direction u(A), rho(b*) and phi of one piece. The circular mean is taken relative to a
+    // reference pan column `ref` that rotates with the world, so that rotating the bubble by k pan
+    // steps rotates u(A) by exactly k steps (ties at half a step round up).
+    auto describe = [&](const Acc& a, const Run* begin, const Run* end, int piece, int label,
+                        int ref, int row) {
+        Direction d;
+        d.extension_cells = a.ext;
+        const double rel = std::atan2(a.ss, a.sc);
         const int rel_index = static_cast<int>(std::floor(rel / pan_step + 0.5 + 1e-9));
         d.pan_index = ((ref + rel_index) % np + np) % np;
         d.pan = std::fmod(ref * pan_step + rel + 2.0 * kTwoPi, kTwoPi);
-        d.tilt = st / static_cast<double>(idx.size());
+        // Mean tilt from the run sums. When the mean row index lies exactly halfway between two
+        // parallels, the nearest one depends on how the sum rounds: it is then summed cell by
+        // cell in raster order, as a plain loop over the cells does.
+        double st = a.st;
+        if (2 * a.rows % a.n == 0 && (2 * a.rows / a.n) % 2 == 1) {
+            st = 0.0;
+            for (const Run* run = begin; run != end; ++run) {
+                for (int k = run->k0; k < run->k0 + run->len; ++k) {
+                    int off = k - ref;
+                    if (off < 0) off += np;
+                    if (piece_of(off) == piece) st += tilts[run->j];
+                }
+            }
+        }
+        d.tilt = st / static_cast<double>(a.n);
         d.tilt_index = nt == 1 ? 0
                                : std::clamp(static_cast<int>(std::lround(
                                                 (d.tilt - grid.tilt_min()) / grid.tilt_step())),
                                             0, nt - 1);
         const double r_star = ranges(d.tilt_index, d.pan_index);
-        d.range = std::isnan(r_star) ? (nr > 0 ? sr / nr : kNaN) : value(r_star);
+        if (std::isnan(r_star)) {
+            // rho(b*) unmeasured: the mean range over the piece's cells.
+            double sr = 0.0;
+            int nr = 0;
+            for (const Run* run = begin; run != end; ++run) {
+                for (int k = run->k0; k < run->k0 + run->len; ++k) {
+                    int off = k - ref;
+                    if (off < 0) off += np;
+                    if (piece_of(off) != piece) continue;
+                    const double r = ranges(run->j, k);
+                    if (!std::isnan(r)) {
+                        sr += value(r);
+                        ++nr;
+                    }
+                }
+            }
+            d.range = nr > 0 ? sr / nr : kNaN;
+        } else {
+            d.range = value(r_star);
+        }
         d.extension = d.extension_cells * pan_step;
         d.utility = d.extension * d.range;  // (3.3)
         d.component = label;
@@ -358,34 +688,37 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         return d;
     };
 
-    std::vector<int> horizon_cols;
     for (int c = 1; c <= m; ++c) {
-        const auto& idx = cells[c - 1];
+        const Run* begin = sc.sorted.data() + sc.comp_start[c];
+        const Run* end = sc.sorted.data() + sc.comp_start[c + 1];
         // nu is measured on the horizon parallel, or on the component's highest parallel when
         // it does not reach the horizon (an opening seen only low down, e.g. through a door).
-        int row = hr;
         bool on_horizon = false;
-        for (int i : idx) on_horizon |= (i >> 16) == hr;
-        if (!on_horizon) row = idx.back() >> 16;
-        horizon_cols.clear();
-        for (int i : idx)
-            if ((i >> 16) == row) horizon_cols.push_back(i & 0xffff);
-        const int nh = static_cast<int>(horizon_cols.size());
-        // The arc [start, start + len) of pans the component spans on the horizon parallel.
+        for (const Run* run = begin; run != end; ++run) on_horizon |= run->j == hr;
+        const int row = on_horizon ? hr : (end - 1)->j;
+        const Run* hb = begin;
+        while (hb->j != row) ++hb;
+        const Run* he = hb;
+        int nh = 0;
+        while (he != end && he->j == row) nh += (he++)->len;
+        // The arc [start, start + len) of pans the component spans on that parallel: it ends at
+        // the widest gap between its cells there (the first one in pan order on ties).
         int start = 0, len = np;
         double width = kInf;
         if (nh < np) {
+            const int h = static_cast<int>(he - hb);
             int best_gap = -1, best_i = 0;
-            for (int i = 0; i < nh; ++i) {
-                const int gap = i + 1 < nh ? horizon_cols[i + 1] - horizon_cols[i]
-                                           : horizon_cols[0] + np - horizon_cols[i];
+            for (int i = 0; i < h; ++i) {
+                const int last = hb[i].k0 + hb[i].len - 1;
+                const int gap = (i + 1 < h ? hb[i + 1].k0 : hb[0].k0 + np) - last;
                 if (gap > best_gap) {
                     best_gap = gap;
                     best_i = i;
                 }
             }
-            start = horizon_cols[(best_i + 1) % nh];
-            len = ((horizon_cols[best_i] - start) % np + np) % np + 1;
+            start = hb[(best_i + 1) % h].k0;
+            const int last = hb[best_i].k0 + hb[best_i].len - 1;
+            len = ((last - start) % np + np) % np + 1;
             if (len < np) {
                 const double dl = flank_dist(row, (start - 1 + np) % np);
                 const double dr = flank_dist(row, (start + len) % np);
@@ -399,9 +732,10 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         if (len == np) {
             // A full ring: start the pieces after the nearest horizon cell (rotates with the
             // world).
+            const double* hrow = row_ptr(row);
             double best = kInf;
             for (int k = 0; k < np; ++k) {
-                const double v = value(ranges(row, k));
+                const double v = value(hrow[k]);
                 if (v < best) {
                     best = v;
                     start = (k + 1) % np;
@@ -410,7 +744,9 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         }
         const double nu = nh * pan_step;
         if (width < params.robot_width) {  // tau_3: too narrow to pass
-            Direction d = describe(idx, c, start, row);
+            sc.intervals.assign(1, Interval{0, np, 0});
+            accumulate(begin, end, start, row, 1);
+            Direction d = describe(sc.acc[0], begin, end, 0, c, start, row);
             d.width = width;
             d.status = DirectionStatus::kNarrow;
             out.narrow.push_back(d);
@@ -418,26 +754,24 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
         }
         int pieces = 1;
         if (nu > params.tau2) pieces = static_cast<int>(std::ceil(nu / params.nu_star - 1e-9));
-        std::vector<std::vector<int>> parts(pieces);
+        // Pieces of the arc by pan offset: offset o < len is in piece floor(o pieces / len);
+        // outside the arc a cell joins the nearer end piece (ties to piece 0).
+        sc.intervals.clear();
         if (pieces == 1) {
-            parts[0] = idx;
+            sc.intervals.push_back({0, np, 0});
         } else {
-            for (int i : idx) {
-                int off = (i & 0xffff) - start;
-                if (off < 0) off += np;
-                int p;
-                if (off < len) {
-                    p = std::min(pieces - 1,
-                                 static_cast<int>(static_cast<long>(off) * pieces / len));
-                } else {  // outside the horizon arc: the nearer end piece
-                    p = (off - len) < (np - off) ? pieces - 1 : 0;
-                }
-                parts[p].push_back(i);
-            }
+            auto bound = [&](int p) {  // smallest offset of piece p: ceil(p len / pieces)
+                return static_cast<int>((static_cast<long>(p) * len + pieces - 1) / pieces);
+            };
+            for (int p = 0; p < pieces; ++p) sc.intervals.push_back({bound(p), bound(p + 1), p});
+            const int mid = (np + len + 1) / 2;  // first offset with o - len >= np - o
+            sc.intervals.push_back({len, mid, pieces - 1});
+            sc.intervals.push_back({mid, np, 0});
         }
+        accumulate(begin, end, start, row, pieces);
         for (int p = 0; p < pieces; ++p) {
-            if (parts[p].empty()) continue;
-            Direction d = describe(parts[p], c, start, row);
+            if (sc.acc[p].n == 0) continue;
+            Direction d = describe(sc.acc[p], begin, end, p, c, start, row);
             d.width = width;
             d.piece = p;
             d.pieces = pieces;

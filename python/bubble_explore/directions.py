@@ -35,7 +35,7 @@ lower cells whose hit point lies within ``step_height`` of the ground plane ``z 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -113,22 +113,85 @@ class Direction(NamedTuple):
     extension_row: int  # parallel nu was measured on (the horizon's, or A's highest)
 
 
-@dataclass
-class DirectionsResult:
-    """Every step of Figure 3.1, for drawing and inspection."""
+class _FromCore:
+    """A field of :class:`DirectionsResult` read from the core result on first access, then
+    cached in the instance (so later reads are plain attribute reads)."""
 
-    tau1: np.ndarray  # (n_tilt,)
-    explored: np.ndarray  # (n_tilt, n_pan) bool
-    blocked: np.ndarray  # (n_tilt, n_pan) bool
-    binary: np.ndarray  # (n_tilt, n_pan) bool, kappa
-    labels: np.ndarray  # (n_tilt, n_pan) int32, 0 = background
-    num_components: int
-    horizon_row: int
-    open_range: float
-    sensor_height: float
-    directions: list = field(default_factory=list)  # accepted, utility descending
-    narrow: list = field(default_factory=list)
-    inaccessible: list = field(default_factory=list)
+    def __init__(self, convert):
+        self._convert = convert
+
+    def __set_name__(self, owner, name):
+        self._name = name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        value = self._convert(getattr(obj._core, self._name))
+        obj.__dict__[self._name] = value
+        return value
+
+
+def _same(x):
+    return x
+
+
+def _mask(a):
+    return a.view(bool)
+
+
+class DirectionsResult:
+    """Every step of Figure 3.1, for drawing and inspection.
+
+    tau1 (n_tilt,); explored, blocked, binary (kappa) (n_tilt, n_pan) bool; labels (n_tilt,
+    n_pan) int32, 0 = background; num_components; horizon_row; open_range; sensor_height;
+    directions (accepted, utility descending), narrow, inaccessible: lists of Direction.
+
+    From :func:`find`, the arrays are numpy views of the core's buffers (no copies) and
+    every field but ``directions`` is fetched from the core on first access.
+    """
+
+    _FIELDS = (
+        "tau1", "explored", "blocked", "binary", "labels", "num_components", "horizon_row",
+        "open_range", "sensor_height", "directions", "narrow", "inaccessible",
+    )  # fmt: skip
+
+    tau1 = _FromCore(_same)
+    explored = _FromCore(_mask)
+    blocked = _FromCore(_mask)
+    binary = _FromCore(_mask)
+    labels = _FromCore(_same)
+    num_components = _FromCore(_same)
+    horizon_row = _FromCore(_same)
+    open_range = _FromCore(_same)
+    sensor_height = _FromCore(_same)
+    narrow = _FromCore(lambda m: _directions(m))
+    inaccessible = _FromCore(lambda m: _directions(m))
+
+    def __init__(
+        self, tau1, explored, blocked, binary, labels, num_components, horizon_row, open_range,
+        sensor_height, directions=None, narrow=None, inaccessible=None,
+    ):  # fmt: skip
+        self._core = None
+        self.__dict__.update(
+            tau1=tau1, explored=explored, blocked=blocked, binary=binary, labels=labels,
+            num_components=num_components, horizon_row=horizon_row, open_range=open_range,
+            sensor_height=sensor_height, directions=[] if directions is None else directions,
+            narrow=[] if narrow is None else narrow,
+            inaccessible=[] if inaccessible is None else inaccessible,
+        )  # fmt: skip
+
+    @classmethod
+    def _from_core(cls, core) -> DirectionsResult:
+        self = cls.__new__(cls)
+        self._core = core
+        self.directions = _directions(core.directions)
+        return self
+
+    def __repr__(self) -> str:
+        return (
+            f"DirectionsResult({len(self.directions)} directions, {len(self.narrow)} narrow, "
+            f"{len(self.inaccessible)} inaccessible, {self.num_components} components)"
+        )
 
     @property
     def best(self) -> Direction | None:
@@ -246,21 +309,7 @@ def find(
         raise TypeError(f"params must be a DirectionParams, got {type(params).__name__}")
     g, ranges = _unpack(bubble, grid)
     trav = _traversable(traversable, g.n_pan)
-    raw = _core._find_directions(g, ranges, params._to_core(), trav)
-    return DirectionsResult(
-        tau1=raw["tau1"],
-        explored=raw["explored"].view(bool),
-        blocked=raw["blocked"].view(bool),
-        binary=raw["binary"].view(bool),
-        labels=raw["labels"],
-        num_components=raw["num_components"],
-        horizon_row=raw["horizon_row"],
-        open_range=raw["open_range"],
-        sensor_height=raw["sensor_height"],
-        directions=_directions(raw["directions"]),
-        narrow=_directions(raw["narrow"]),
-        inaccessible=_directions(raw["inaccessible"]),
-    )
+    return DirectionsResult._from_core(_core._find_directions(g, ranges, params._to_core(), trav))
 
 
 # ---------------------------------------------------------------------------------------------
