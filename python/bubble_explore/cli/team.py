@@ -117,25 +117,87 @@ UNITS_NOTE = (
 )
 
 
+ENGINE_HELP = (
+    "explorer: the single-robot Explorer per robot on the p2at_met-like set (nearest scan); "
+    "standin: the planar stand-in robots on the planetary field"
+)
+
+
+DATA_HELP = "folder of the p2at_met-like set (generated there if missing)"
+
+
+def _check_engine(engine: str):
+    if engine not in ("explorer", "standin"):
+        raise typer.BadParameter("--engine must be explorer or standin")
+
+
+def _explorer_rows_md(rows):
+    lines = [
+        "| strategy | robots | moves/robot mean (std) | m/robot mean (std) | area/robot "
+        "k m2 mean (std) | total k m2 | true coverage m2 | time vs single | coverage vs "
+        "single | overlap | thesis dist/robot | thesis area/robot | thesis total |",
+        "|---" * 13 + "|",
+    ]
+    for r in rows:
+        th = r["thesis"]
+        lines.append(
+            f"| {r['strategy']} | {r['robots']} | {r['moves_per_robot']['mean']:.2f} "
+            f"({r['moves_per_robot']['std']:.2f}) | {r['distance_per_robot_m']['mean']:.0f} "
+            f"({r['distance_per_robot_m']['std']:.0f}) | {r['area_per_robot_km2']['mean']:.2f} "
+            f"({r['area_per_robot_km2']['std']:.2f}) | {r['total_area_km2']:.2f} | "
+            f"{r['true_coverage_m2']:.0f} | {r['time_vs_single']['mean']:.2f} "
+            f"({r['time_vs_single']['std']:.2f}) | {r['coverage_vs_single']['mean']:.2f} "
+            f"({r['coverage_vs_single']['std']:.2f}) | {r['overlap']['mean']:.2f} | "
+            f"{th['distance_per_robot']['mean']} ({th['distance_per_robot']['std']}) | "
+            f"{th['area_per_robot_km2']['mean']} ({th['area_per_robot_km2']['std']}) | "
+            f"{th['total_area_km2']} |"
+        )
+    return "\n".join(lines)
+
+
+EXPLORER_NOTE = (
+    "Engine: the single-robot Explorer per robot (team.explore), nearest-scan mode on the "
+    "p2at_met-like set (102 locations from sim.planetary, 20 m moves), Table 3.1's starts shifted "
+    "into our frame as reproduce table-3.1 does; near sets: robots 3 m apart around one start "
+    "(3 sets), far: distinct Table 3.1 starts (3 sets); one seed (nearest scan is deterministic). "
+    "Time and coverage ratios are against one robot alone from the set's start where it covers "
+    "most (some starts map 2-3 places alone). "
+    "Overlap: sum of individual true coverages over the union, minus one."
+)
+
+
 @reproduce_app.command("table-4.1")
 def table_4_1_cmd(
     out: Path = typer.Option(Path("reproduce_out/table-4.1")),  # noqa: B008
-    seeds: int = typer.Option(2, help="seeds per start set"),
+    seeds: int = typer.Option(2, help="seeds per start set (standin engine)"),
     strategies: str = typer.Option("thesis,thesis-prune,coverage"),
+    engine: str = typer.Option("explorer", help=ENGINE_HELP),
+    data: Path = typer.Option(Path("reproduce_out/data"), help=DATA_HELP),  # noqa: B008
 ):
-    """Table 4.1: 2-4 robots on the p2at_met-like field from near and far starts."""
-    from bubble_explore.team.experiments import table_4_1
+    """Table 4.1: 2-4 robots on the p2at_met-like set from near and far starts."""
     from bubble_explore.team.plots import save_figure_4_4
 
+    _check_engine(engine)
     examples = {}
     strats = strategies.split(",")
-    rows = table_4_1(strategies=strats, seeds=tuple(range(seeds)), examples=examples)
     out.mkdir(parents=True, exist_ok=True)
+    if engine == "explorer":
+        from bubble_explore.team import p2at
+
+        ds = p2at.P2atMet(data, progress=True)
+        rows = p2at.table_4_1(ds, strategies=strats, examples=examples)
+        title = "# Table 4.1 (Explorer, p2at_met-like set, nearest scan)"
+        md = title + "\n\n" + _explorer_rows_md(rows) + "\n\n" + EXPLORER_NOTE
+    else:
+        from bubble_explore.team.experiments import table_4_1
+
+        rows = table_4_1(strategies=strats, seeds=tuple(range(seeds)), examples=examples)
+        md = "# Table 4.1 (stand-in planetary field)\n\n" + _table_md(rows)
     for strat in strats:
         for kind in ("near", "far"):
             save_figure_4_4(examples, strat, out / f"figure_4_4_{strat}_{kind}.png", kind)
     (out / "table_4_1.json").write_text(json.dumps(rows, indent=2))
-    md = "# Table 4.1 (stand-in planetary field)\n\n" + _table_md(rows) + "\n\n" + UNITS_NOTE + "\n"
+    md += "\n\n" + UNITS_NOTE + "\n"
     (out / "table_4_1.md").write_text(md)
     typer.echo(md)
 
@@ -143,14 +205,23 @@ def table_4_1_cmd(
 @reproduce_app.command("figure-4.5")
 def figure_4_5_cmd(
     out: Path = typer.Option(Path("reproduce_out/figure-4.5")),  # noqa: B008
-    seeds: int = typer.Option(2),
+    seeds: int = typer.Option(2, help="seeds per start set (standin engine)"),
     strategies: str = typer.Option("independent,thesis,thesis-prune,coverage"),
+    engine: str = typer.Option("explorer", help=ENGINE_HELP),
+    data: Path = typer.Option(Path("reproduce_out/data"), help=DATA_HELP),  # noqa: B008
 ):
     """Figure 4.5: mission time against team size 1-4."""
-    from bubble_explore.team.experiments import figure_4_5
     from bubble_explore.team.plots import save_figure_4_5
 
-    curves = figure_4_5(strategies=strategies.split(","), seeds=tuple(range(seeds)))
+    _check_engine(engine)
+    if engine == "explorer":
+        from bubble_explore.team import p2at
+
+        curves = p2at.figure_4_5(p2at.P2atMet(data, progress=True), strategies.split(","))
+    else:
+        from bubble_explore.team.experiments import figure_4_5
+
+        curves = figure_4_5(strategies=strategies.split(","), seeds=tuple(range(seeds)))
     out.mkdir(parents=True, exist_ok=True)
     (out / "figure_4_5.json").write_text(json.dumps(curves, indent=2))
     save_figure_4_5(curves, out / "figure_4_5.png")

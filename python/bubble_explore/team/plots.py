@@ -26,9 +26,13 @@ def draw_world(ax, world):
             ax.add_patch(plt.Circle((x, y), r, color="0.55"))
         for x0, y0, x1, y1 in world.segments:
             ax.plot([x0, x1], [y0, y1], color="0.3", lw=2)
-    else:  # bubble_explore.sim.World: bounds are (xmin, xmax, ymin, ymax)
+    else:  # bubble_explore.sim.World (or a DatasetWorld): bounds are (xmin, xmax, ymin, ymax)
         xmin, xmax, ymin, ymax = world.bounds
-        for o in getattr(world, "obstacles", []):
+        ds = getattr(world, "dataset", None)
+        if ds is not None:  # nearest-scan set: its recorded locations, its world's obstacles
+            p = np.asarray(ds.positions)[:, :2]
+            ax.plot(p[:, 0], p[:, 1], ".", color="0.7", ms=3)
+        for o in getattr(getattr(world, "truth", None) or world, "obstacles", []):
             fp = getattr(o, "footprint", None)
             if fp is not None and not fp.is_empty:
                 for g in getattr(fp, "geoms", [fp]):

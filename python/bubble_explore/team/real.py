@@ -223,6 +223,7 @@ def explore(
     strategy="coverage",
     faults=None,
     scan_time: float = 10.0,
+    coverage_radius: float | None = None,
 ):
     """Multi-robot exploration with the real explorer and simulator; ``ExploreResult``-like.
 
@@ -254,8 +255,12 @@ def explore(
         starts += [list(p) for p in pool[: robots - len(starts)]]
     starts = [check_start(w, s) for s in starts[:robots]]
     w.free_area = free_area(w) if not hasattr(w, "free_area") else w.free_area
-    # The team's coverage disks: one move's length around every place heard of.
-    params = RobotParams(scan_time=scan_time, coverage_radius=float(config.explorer.step_m))
+    # The team's coverage disks: by default one move's length around every place heard of.
+    if coverage_radius is None:
+        coverage_radius = float(config.explorer.step_m)
+    if not coverage_radius > 0:
+        raise ValueError(f"coverage_radius: expected > 0 m, got {coverage_radius}")
+    params = RobotParams(scan_time=scan_time, coverage_radius=float(coverage_radius))
     seeds = [int(seed) * 1000 + i for i in range(robots)]
 
     def factory(i, s, _sd):
