@@ -44,12 +44,17 @@ def run_compare(seed: int = 0) -> list:
 
     rows = []
     cache = {}  # the baseline does not depend on the variant: run it once per world
-    for (name, world, opts), variant in [(w, v) for w in _worlds() for v in ("thesis", "seen")]:
+    for (name, world, opts), variant in [(w, v) for w in _worlds() for v in ("thesis", "short")]:
         cfg = ExploreConfig()
         cfg.explorer.step_m = opts["step_m"]
-        # thesis: depth-first with the thesis' pruning (3.3.4); seen: also prune directions
-        # into ground already seen (beyond the thesis)
-        cfg.explorer.prune_seen = 0.9 if variant == "seen" else None
+        # thesis: depth-first with the thesis' pruning (3.3.4), skip back-tracking, home at the
+        # end; short (beyond the thesis): also prune directions whose target would see ground
+        # 80 % seen already, back-track to the nearest node with an open direction, and stop
+        # when none is left (as the frontier explorer stops) instead of walking home
+        if variant == "short":
+            cfg.explorer.prune_seen = 0.8
+            cfg.explorer.backtrack = "nearest"
+            cfg.explorer.return_home = False
         cfg.explorer.max_moves = opts.get("max_moves", 400)
         cfg.frontier.max_goals = opts.get("max_moves", 400)
         t0 = time.perf_counter()
@@ -158,17 +163,21 @@ def run_table_3_1(seed: int = 0, data_dir: Path | None = None) -> list:
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(data_dir or tmp)
-        return table_3_1(out, seed, progress=False)
+        rows = table_3_1(out, seed, progress=False)
+        return rows + table_3_1(out, seed, progress=False, levelled=False)
 
 
 def _md(res: dict) -> str:
-    from bubble_explore.cli.explore import compare_table
+    from bubble_explore.cli.explore import compare_table, table_3_1_markdown
 
     lines = ["# Single-robot exploration: bubble explorer vs nearest frontier", ""]
     lines.append(
         "Same world, start, robot (Jaguar 0.52 m wide, 10 % slip, 2 % encoder noise, backs off "
         "0.3 m after a bump), sensor (3D laser, 720 x 31, -30..0 deg, 30 m); frontier grid at "
-        "0.1 m built at the true poses (perfect localization for the baseline)."
+        "0.1 m built at the true poses (perfect localization for the baseline). Map memory: "
+        "bubble map packed (TopoMap.pack: float32 poses, candidates and edges as small records, "
+        "uint8 log-scale Fourier descriptors; no range images); frontier: int8 cells of the "
+        "known bounding box."
     )
     lines.append("")
     lines.append(
@@ -190,18 +199,7 @@ def _md(res: dict) -> str:
         )
     lines += ["", "Per-start detail:", "", compare_table(res["compare"])]
     lines += ["## Table 3.1 (p2at_met-like set, nearest scan, 20 m steps)", ""]
-    lines.append(
-        "| thesis start | thesis m2 | ours m2 | ours true m2 | thesis places | ours places "
-        "(visits) | thesis path m | ours path m |"
-    )
-    lines.append("|---|---|---|---|---|---|---|---|")
-    for r in res["table_3_1"]:
-        t, o = r["thesis"], r["ours"]
-        lines.append(
-            f"| {tuple(r['thesis_start'])} | {t['area_m2']} | {o['area_m2']:.0f} | "
-            f"{o['true_area_m2']:.0f} | {t['places']} | {o['places']} ({o['visits']}) | "
-            f"{t['path_m']} | {o['path_m']:.0f} |"
-        )
+    lines.append(table_3_1_markdown(res["table_3_1"]))
     lc = res["loop_closure"]
     lines += ["", "## Loop closure under drift (same recorded run, replayed)", ""]
     lines.append(f"tau_p = {lc['tau_p_m']:g} m, {lc['bases']} bases, odometry drift mean "

@@ -85,10 +85,16 @@ class ExplorerConfig(_Strict):
         "limit still applies)",
     )
     margin_m: float = Field(0.6, ge=0, description="stop this far before an obstacle")
-    backtrack: Literal["thesis", "skip"] = Field(
+    backtrack: Literal["thesis", "skip", "nearest"] = Field(
         "skip",
         description="thesis: return node by node; skip: go straight (shortest known path) to "
-        "the deepest stacked node that still has an unexplored direction",
+        "the deepest stacked node that still has an unexplored direction; nearest: to the "
+        "node with an unexplored direction nearest along known paths (beyond the thesis)",
+    )
+    return_home: bool = Field(
+        True,
+        description="end at the mother node (thesis 3.2.2); False: stop where the robot is once "
+        "no node with an unexplored direction is left (as a frontier explorer stops)",
     )
     pose_correction: Literal["none", "align"] = "align"
     max_moves: int = Field(400, ge=1)
@@ -100,6 +106,11 @@ class ExplorerConfig(_Strict):
         description="beyond the thesis: prune a direction when the ground a bubble at its target "
         "would see (a disc of the reach of this place's ring) is already seen by at least this "
         "fraction (None: off, the thesis' rule only)",
+    )
+    prune_seen_radius_m: Optional[float] = Field(  # noqa: UP045
+        None,
+        gt=0,
+        description="radius of that disc (None: the 90th percentile of the ring's reach)",
     )
 
 

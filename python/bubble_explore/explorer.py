@@ -45,6 +45,7 @@ from bubble_explore.topomap import (
     Status,
     TopoMap,
     bubble_descriptor,
+    quantize_descriptor,
     wrap_angle,
 )
 
@@ -342,6 +343,7 @@ class Explorer:
         slope_fn: Callable[[Observation], dict] | None = None,
         robot_id: int = 0,
         reach_limit: Callable[[np.ndarray, float, float], float] | None = None,
+        bounds=None,
     ):
         self.config = config or ExploreConfig()
         m = self.config.map
@@ -358,6 +360,7 @@ class Explorer:
         self.slope_fn = slope_fn
         self.robot_id = robot_id
         self.reach_limit = reach_limit
+        self.bounds = None if bounds is None else tuple(float(v) for v in bounds)
         self.current: int | None = None
         self.stack: list = []
         self.pending: Action | None = None
@@ -369,16 +372,22 @@ class Explorer:
         self.correct_s: list = []  # of which pose correction (3.3)
         self.log: list = []  # one entry per base: estimated and true pose, node, kind
         self.goals: list = []  # queued goto targets, map-frame (x, y)
+        self._ground_r: float | None = None  # ground-seeing radius of the sensor, m
         self._last_obs: Observation | None = None
 
     # building places
     def _make_place(self, obs: Observation) -> int:
         cfg = self.config
         m = cfg.map
-        # stored at half precision: an appearance signature needs no more (half the memory)
-        desc = bubble_descriptor(
-            obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
-        ).astype(np.float16)
+        if self._ground_r is None:
+            down = [t for t in obs.tilts if t < -1e-9]
+            reach = [obs.sensor_height / math.tan(-t) for t in down]
+            reach = [r for r in reach if r <= obs.max_range]
+            self._ground_r = max(reach) if reach else 0.0
+        # stored as uint8 log-scale codes: an appearance signature needs no more
+        desc = quantize_descriptor(
+            bubble_descriptor(obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range)
+        )
         cands = []
         if self.directions is not None:
             obst = obstacle_mask(obs, cfg)
@@ -558,45 +567,88 @@ class Explorer:
         self.map.prune(i, ex.step_m, ex.margin_m)
         if ex.prune_seen is None:
             return
-        seen = self._seen_area()
+        seen, _ = self._seen_area()
         if seen is None:
             return
-        from shapely.geometry import Point
+        from shapely.geometry import Point, box
 
         place = self.map.place(i)
         if place.footprint is None:
             return
-        # what a bubble at the target would see: a disc of the reach of this place's ground
-        # ring in its open directions (90th percentile of the ring's distances)
-        ring = np.hypot(*(np.asarray(place.footprint, float) - place.c).T)
-        rad = float(np.percentile(ring, 90))
+        # what a bubble at the target would see: a disc of the ground-seeing radius
+        rad = (
+            ex.prune_seen_radius_m
+            or self._ground_r
+            or float(np.percentile(np.hypot(*(np.asarray(place.footprint, float) - place.c).T), 90))
+        )
         for k in self.map.place(i).unexplored():
             t = self.map.predicted_target(i, k, ex.step_m, ex.margin_m)
             disc = Point(float(t[0]), float(t[1])).buffer(rad, quad_segs=8)
-            if disc.intersection(seen).area >= ex.prune_seen * disc.area:
+            if self.bounds is not None:  # the world's outside is never going to be seen
+                disc = disc.intersection(box(*np.asarray(self.bounds)[[0, 2, 1, 3]]))
+            area = disc.area
+            if area <= 0 or disc.intersection(seen).area >= ex.prune_seen * area:
                 self.map.place(i).candidates[k].status = Status.PRUNED
 
     def _seen_area(self):
-        """Union of the places' ground rings (map frame), grown place by place."""
+        """(ground seen, free space known) in the map frame, grown place by place: the union
+        of the places' rings with their reach clipped to the ground-seeing radius (the highest
+        downward parallel that meets flat ground within range), and unclipped."""
         from shapely.geometry import Polygon
 
         if not hasattr(self, "_seen_ids"):
-            self._seen_ids, self._seen = set(), None
+            self._seen_ids, self._seen, self._known = set(), None, None
         for p in self.map.places():
             if p.id in self._seen_ids:
                 continue
             self._seen_ids.add(p.id)
             if p.footprint is None or len(p.footprint) < 3:
                 continue
-            poly = Polygon(np.asarray(p.footprint, dtype=np.float64)).buffer(0)
+            fp = np.asarray(p.footprint, dtype=np.float64)
+            known = Polygon(fp).buffer(0)
+            if self._ground_r:
+                rel = fp - p.c
+                d = np.hypot(*rel.T)
+                scale = np.minimum(1.0, self._ground_r / np.maximum(d, 1e-9))
+                fp = p.c + rel * scale[:, None]
+            poly = Polygon(fp).buffer(0)
             self._seen = poly if self._seen is None else self._seen.union(poly)
-        return self._seen
+            self._known = known if self._known is None else self._known.union(known)
+        return self._seen, self._known
+
+    def _nearest_open(self) -> int | None:
+        """The node with an unexplored direction nearest to the current one along known,
+        not-failed edges (Dijkstra over edge lengths); None when none is reachable."""
+        import networkx as nx
+
+        g = self.map.graph
+        usable = nx.subgraph_view(g, filter_edge=lambda a, b: not g[a][b]["failed"])
+        dist = nx.single_source_dijkstra_path_length(usable, self.current, weight="length")
+        for j in sorted(dist, key=lambda n: (dist[n], n)):
+            if j == self.current:
+                continue
+            self._prune(j)
+            if self.map.place(j).unexplored():
+                return j
+        return None
 
     def _backtrack_goal(self) -> int | None:
         i = self.current
         ex = self.config.explorer
         if self.stack and self.stack[-1] == i:
             self.stack.pop()
+        if ex.backtrack == "nearest":
+            j = self._nearest_open()
+            if j is not None:
+                if j in self.stack:
+                    self.stack.remove(j)
+                self.stack.append(j)
+                return j
+            self.stack = []
+            if i == self.map.mother or not ex.return_home:
+                return None
+            self.stack = [self.map.mother]
+            return self.map.mother
         if ex.backtrack == "skip":
             while self.stack:
                 top = self.stack[-1]
@@ -606,7 +658,7 @@ class Explorer:
                 self.stack.pop()
         if self.stack:
             return self.stack[-1]
-        if i == self.map.mother:
+        if i == self.map.mother or not ex.return_home:
             return None
         self.stack = [self.map.mother]
         return self.map.mother
@@ -1008,7 +1060,7 @@ def explore(
                 )
     ex = Explorer(
         config, start, directions=directions, corrector=corrector,
-        reach_limit=getattr(backend, "reach_limit", None),
+        reach_limit=getattr(backend, "reach_limit", None), bounds=getattr(world, "bounds", None),
     )  # fmt: skip
     res = run(ex, backend, seed=seed, out=Path(out) if out else None, resume=resume,
               progress=progress)  # fmt: skip

@@ -101,9 +101,12 @@ class Place:
         return [k for k, cand in enumerate(self.candidates) if cand.status == Status.UNEXPLORED]
 
     def nbytes(self, footprint: bool = True) -> int:
-        """Memory the place needs in the map (arrays + candidates + pose), bytes; the ground
-        ring kept for the coverage metric counts only with ``footprint``."""
-        n = self.pose.nbytes + 4 * 8 * len(self.candidates)
+        """Memory the place needs in the packed map (:meth:`TopoMap.pack`), bytes: pose as 3
+        float32, each candidate as heading, utility, free range (float32), status (uint8) and
+        owner node (uint16), the descriptor and slope arrays as stored (the descriptor as
+        uint8, :func:`quantize_descriptor`), full ranges only with ``keep_bubbles``; the
+        ground ring kept for the coverage metric counts only with ``footprint``."""
+        n = 3 * 4 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
         for arr in (self.descriptor, self.ranges, self.footprint if footprint else None):
             if arr is not None:
                 n += arr.nbytes
@@ -143,13 +146,41 @@ def bubble_descriptor(
     return out.astype(np.float32)
 
 
+# A place's descriptor is kept as uint8 on a log scale, log(1 + x / 5 cm) / log(1 + 100 m / 5 cm)
+# in 255 steps: about 3 % relative error above 5 cm, 1.5 mm below (the 0.3 threshold of the node
+# assigner is ten times that).
+DESCRIPTOR_Q_SCALE = 0.05
+DESCRIPTOR_LOG_MAX = math.log1p(100.0 / DESCRIPTOR_Q_SCALE)
+CANDIDATE_DTYPE = np.dtype(
+    [("node", "<u2"), ("heading", "<f4"), ("utility", "<f4"), ("free_range", "<f4"),
+     ("status", "u1")]
+)  # fmt: skip
+EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f4"), ("flags", "u1")])
+STATUS_CODES = {"unexplored": 0, "taken": 1, "pruned": 2, "failed": 3}
+
+
+def quantize_descriptor(d: np.ndarray) -> np.ndarray:
+    """uint8 log-scale code of a descriptor (values >= 0, m)."""
+    x = np.clip(np.asarray(d, dtype=np.float64), 0.0, None) / DESCRIPTOR_Q_SCALE
+    x = np.log1p(x) / DESCRIPTOR_LOG_MAX
+    return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
+
+
+def dequantize_descriptor(q: np.ndarray) -> np.ndarray:
+    """The descriptor a uint8 code stands for (anything else is returned as float64)."""
+    q = np.asarray(q)
+    if q.dtype != np.uint8:
+        return q.astype(np.float64)
+    return DESCRIPTOR_Q_SCALE * np.expm1(q.astype(np.float64) / 255.0 * DESCRIPTOR_LOG_MAX)
+
+
 def descriptor_distance(a: np.ndarray, b: np.ndarray) -> float:
     """0 for identical descriptors, about 1 or more for unrelated places.
 
     The mean of two relative differences: the mean ranges (DC terms, column 0) and the shape
     (all other harmonics), so the mean range does not drown the shape of the surroundings."""
-    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
-    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    a = np.atleast_2d(dequantize_descriptor(a))
+    b = np.atleast_2d(dequantize_descriptor(b))
     if a.shape != b.shape:
         return math.inf
 
@@ -334,10 +365,35 @@ class TopoMap:
         return nx.shortest_path(usable, i, j, weight="length")
 
     def nbytes(self, footprints: bool = True) -> int:
-        """Map memory: every place's arrays + 5 numbers per edge, bytes (``footprints``: with
-        the ground rings kept for the coverage metric)."""
-        edges = 5 * 8 * self.graph.number_of_edges()
+        """Map memory, bytes: the size of :meth:`pack` (``footprints``: with the ground rings
+        kept for the coverage metric)."""
+        edges = EDGE_DTYPE.itemsize * self.graph.number_of_edges()
         return sum(p.nbytes(footprints) for p in self.places()) + edges
+
+    def pack(self, footprints: bool = False) -> dict:
+        """The map as compact arrays (what a robot keeps or sends): ``poses`` (N, 3) float32,
+        ``candidates`` and ``edges`` structured arrays (:data:`CANDIDATE_DTYPE`,
+        :data:`EDGE_DTYPE`), ``descriptors`` as stored (uint8 codes), slope maps, full ranges
+        if kept, footprints if asked. Their total ``nbytes`` is :meth:`nbytes`."""
+        ps = self.places()
+        out = {"poses": np.array([p.pose for p in ps], dtype=np.float32).reshape(-1, 3)}
+        cands = [(p.id, c.heading, c.utility, c.free_range, STATUS_CODES[c.status.value])
+                 for p in ps for c in p.candidates]  # fmt: skip
+        out["candidates"] = np.array(cands, dtype=CANDIDATE_DTYPE)
+        out["edges"] = np.array(
+            [(a, b, d["length"], int(d["traversed"]) | (int(d["failed"]) << 1))
+             for a, b, d in self.graph.edges(data=True)],
+            dtype=EDGE_DTYPE,
+        )  # fmt: skip
+        for p in ps:
+            for name, arr in (("descriptor", p.descriptor), ("ranges", p.ranges)):
+                if arr is not None:
+                    out[f"{name}_{p.id}"] = np.asarray(arr)
+            if footprints and p.footprint is not None:
+                out[f"footprint_{p.id}"] = np.asarray(p.footprint)
+            for k, v in p.slope.items():
+                out[f"slope_{k}_{p.id}"] = np.asarray(v)
+        return out
 
     # persistence: JSON + npz, atomic, never pickle
     def save(self, folder, extra: dict | None = None) -> None:

@@ -7,6 +7,8 @@ import pytest
 from _explore_fakes import (
     GraphBackend,
     WallBackend,
+    WallWorld,
+    box_segments,
     corridor_world,
     parallel_directions,
     ring_world,
@@ -343,3 +345,48 @@ def run_from_started(ex, be):
         ex.on_arrival(be.sense(), m)
         length += m.odometry[1]
     return length
+
+
+@pytest.mark.parametrize("mode", ["skip", "nearest"])
+def test_without_return_home_it_stops_at_the_last_open_node_and_walks_less(mode):
+    util = {(0, 1): 9, (0, 3): 5, (0, 4): 3, (0, 6): 1, (1, 2): 4, (1, 5): 7}
+    lengths = {}
+    for home in (True, False):
+        be = _tree_backend(util)
+        cfg = _cfg(backtrack=mode)
+        cfg.explorer.return_home = home
+        ex = Explorer(cfg, (0, 0, 0), directions=be.directions_for())
+        r = run(ex, be)
+        assert ex.done and len(ex.map) == len(TREE_POS)
+        assert all(c.status != Status.UNEXPLORED for p in ex.map.places() for c in p.candidates)
+        lengths[home] = r.path_length_m
+        if home:
+            assert ex.current == ex.map.mother
+        else:  # the last leaf (node 6, lowest utility at the mother): no walk home
+            assert be.visits[-1] == 6 and ex.current != ex.map.mother
+    assert lengths[False] == pytest.approx(lengths[True] - 5.0)
+
+
+def test_seen_pruning_stops_exploring_ground_already_seen():
+    from shapely.geometry import Point, box
+    from shapely.ops import unary_union
+
+    # a 60 x 60 m field with two walls; the laser row at -2 deg meets the ground 14.3 m out
+    segs = box_segments(-30, -30, 30, 30) + [(-10, -5, -10, 5), (10, -30, 10, -10)]
+    world = WallWorld(segs, (-30, 30, -30, 30))
+    start = (-20.0, -10.0, 0.0)
+    out = {}
+    for seen in (None, 0.9):
+        be = WallBackend(world, start, n_pan=360, tilts=(-math.radians(2.0), 0.0))
+        cfg = _cfg(step=6.0, tau_p=2.5, backtrack="nearest")
+        cfg.explorer.prune_seen = seen
+        ex = Explorer(cfg, start, directions=parallel_directions(), bounds=world.bounds)
+        r = run(ex, be)
+        assert ex.done and ex._ground_r == pytest.approx(0.5 / math.tan(math.radians(2.0)))
+        ground = unary_union(
+            [Point(*p.true_pose[:2]).buffer(ex._ground_r) for p in ex.map.places()]
+        )
+        out[seen] = (r.path_length_m, ground.intersection(box(-30, -30, 30, 30)).area)
+    # 36 % of the walk for 73 % of the ground within sight (deterministic: no slip)
+    assert out[0.9][0] < 0.5 * out[None][0]
+    assert out[0.9][1] > 0.7 * out[None][1]

@@ -10,7 +10,9 @@ from bubble_explore.topomap import (
     Status,
     TopoMap,
     bubble_descriptor,
+    dequantize_descriptor,
     descriptor_distance,
+    quantize_descriptor,
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -153,3 +155,36 @@ def test_bad_arguments():
         bubble_descriptor(np.zeros(5))
     with pytest.raises(KeyError, match="node 3"):
         TopoMap().place(3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_quantized_descriptor_keeps_values_within_1p5_percent_and_its_distances(seed):
+    a = bubble_descriptor(_profile(seed), rows=4, harmonics=12, max_range=30.0)
+    b = bubble_descriptor(_profile(seed + 1), rows=4, harmonics=12, max_range=30.0)
+    qa, qb = quantize_descriptor(a), quantize_descriptor(b)
+    assert qa.dtype == np.uint8 and qa.shape == a.shape
+    back = dequantize_descriptor(qa)
+    # half a step of log(1 + 100 / 0.05) / 255: <= 1.5 % of (5 cm + value)
+    assert np.all(np.abs(back - a) <= 0.0151 * (0.05 + a))
+    assert descriptor_distance(qa, a) < 0.02
+    assert abs(descriptor_distance(qa, qb) - descriptor_distance(a, b)) < 0.03
+
+
+def test_pack_holds_the_map_in_exactly_nbytes():
+    m = TopoMap(tau_p=1.0)
+    for k in range(4):
+        cands = [Candidate(heading=0.1 * j, utility=float(j), free_range=3.0) for j in range(k + 1)]
+        desc = quantize_descriptor(bubble_descriptor(np.exp(_profile(k)), rows=3, harmonics=8))
+        m.add_place((2.0 * k, 0.0, 0.0), candidates=cands, descriptor=desc)
+    for k in range(3):
+        m.add_edge(k, k + 1, traversed=k != 1)
+    m.place(0).candidates[0].status = Status.FAILED
+    packed = m.pack()
+    assert sum(a.nbytes for a in packed.values()) == m.nbytes(footprints=False)
+    assert packed["poses"].shape == (4, 3) and np.allclose(packed["poses"][:, 0], [0, 2, 4, 6])
+    c = packed["candidates"]
+    assert len(c) == 1 + 2 + 3 + 4 and c["status"][0] == 3 and set(c["node"]) == {0, 1, 2, 3}
+    e = packed["edges"]
+    assert len(e) == 3 and np.allclose(e["length"], 2.0)
+    assert sorted(e["flags"].tolist()) == [0, 1, 1]  # traversed bit
