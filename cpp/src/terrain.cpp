@@ -125,7 +125,7 @@ struct Split {
 // [s, n) and the gap [lo, hi] = [d_{s-1}, d_s] before it. The weighted line z = a + b d meets
 // the ground at lambda = -a / b; when that falls outside the gap, the line is held to a hinge at
 // the nearer end lc of the gap, z = bc (d - lc). With det = W Wdd - Wd^2 > 0, b = num / det and
-// the gap tests are done on num and det without dividing; the three quotients share one
+// the gap tests are done on num and det without dividing; b and a share one
 // reciprocal. Writes the cost (weighted residual sum of squares, +inf if neither fit exists),
 // the slope, the hinge point and the intercept a (NaN for a hinge).
 struct SplitSums {
@@ -152,10 +152,10 @@ inline void fit_split(const SplitSums& p, int s) {
     const double sxx = Wdd - 2.0 * lc * Wd + lc * lc * W;
     const bool hinge_ok = sxx > 0.0;
     const double sxxg = hinge_ok ? sxx : 1.0;
-    const double r = 1.0 / (detg * W * sxxg);
-    const double b = num * (r * W * sxxg);
-    const double a = (Wz - b * Wd) * (r * detg * sxxg);
-    const double bc = sxz * (r * detg * W);
+    const double r = 1.0 / (detg * W);
+    const double b = num * (r * W);
+    const double a = (Wz - b * Wd) * (r * detg);
+    const double bc = sxz / sxxg;
     const double sse_in = Wzz - a * Wz - b * Wdz;
     const double sse_c = Wzz - bc * sxz;
     const double sse = inside ? sse_in : sse_c;
@@ -198,11 +198,11 @@ __attribute__((target("avx2"))) inline void fit_split4(const SplitSums& p, int s
                       _mm256_mul_pd(_mm256_mul_pd(lc, lc), W));
     const __m256d hinge_ok = _mm256_cmp_pd(sxx, zero, _CMP_GT_OQ);
     const __m256d sxxg = _mm256_blendv_pd(one, sxx, hinge_ok);
-    const __m256d r = _mm256_div_pd(one, _mm256_mul_pd(_mm256_mul_pd(detg, W), sxxg));
-    const __m256d b = _mm256_mul_pd(num, _mm256_mul_pd(_mm256_mul_pd(r, W), sxxg));
-    const __m256d a = _mm256_mul_pd(_mm256_sub_pd(Wz, _mm256_mul_pd(b, Wd)),
-                                    _mm256_mul_pd(_mm256_mul_pd(r, detg), sxxg));
-    const __m256d bc = _mm256_mul_pd(sxz, _mm256_mul_pd(_mm256_mul_pd(r, detg), W));
+    const __m256d r = _mm256_div_pd(one, _mm256_mul_pd(detg, W));
+    const __m256d b = _mm256_mul_pd(num, _mm256_mul_pd(r, W));
+    const __m256d a =
+        _mm256_mul_pd(_mm256_sub_pd(Wz, _mm256_mul_pd(b, Wd)), _mm256_mul_pd(r, detg));
+    const __m256d bc = _mm256_div_pd(sxz, sxxg);
     const __m256d sse_in =
         _mm256_sub_pd(_mm256_sub_pd(Wzz, _mm256_mul_pd(a, Wz)), _mm256_mul_pd(b, Wdz));
     const __m256d sse_c = _mm256_sub_pd(Wzz, _mm256_mul_pd(bc, sxz));
@@ -248,11 +248,11 @@ __attribute__((target("avx512f"), optimize("fp-contract=off"))) inline void fit_
                       _mm512_mul_pd(_mm512_mul_pd(lc, lc), W));
     const __mmask8 hinge_ok = _mm512_cmp_pd_mask(sxx, zero, _CMP_GT_OQ);
     const __m512d sxxg = _mm512_mask_blend_pd(hinge_ok, one, sxx);
-    const __m512d r = _mm512_div_pd(one, _mm512_mul_pd(_mm512_mul_pd(detg, W), sxxg));
-    const __m512d b = _mm512_mul_pd(num, _mm512_mul_pd(_mm512_mul_pd(r, W), sxxg));
-    const __m512d a = _mm512_mul_pd(_mm512_sub_pd(Wz, _mm512_mul_pd(b, Wd)),
-                                    _mm512_mul_pd(_mm512_mul_pd(r, detg), sxxg));
-    const __m512d bc = _mm512_mul_pd(sxz, _mm512_mul_pd(_mm512_mul_pd(r, detg), W));
+    const __m512d r = _mm512_div_pd(one, _mm512_mul_pd(detg, W));
+    const __m512d b = _mm512_mul_pd(num, _mm512_mul_pd(r, W));
+    const __m512d a =
+        _mm512_mul_pd(_mm512_sub_pd(Wz, _mm512_mul_pd(b, Wd)), _mm512_mul_pd(r, detg));
+    const __m512d bc = _mm512_div_pd(sxz, sxxg);
     const __m512d sse_in =
         _mm512_sub_pd(_mm512_sub_pd(Wzz, _mm512_mul_pd(a, Wz)), _mm512_mul_pd(b, Wdz));
     const __m512d sse_c = _mm512_sub_pd(Wzz, _mm512_mul_pd(bc, sxz));
@@ -486,6 +486,25 @@ inline void atan_in_place(double* v, int n) {
     for (; i < n; ++i) v[i] = std::atan(v[i]);
 }
 
+// Levelled sine and cosine of the tilts of one pan (see LevelRays), four tilts at a time;
+// returns how many were done.
+__attribute__((target("avx2"))) int levelled_pan_wide(const double* c2, double a0, double a1,
+                                                      double a2, const double* b0, const double* b1,
+                                                      const double* b2, double* sn, double* cs,
+                                                      int nt) {
+    const __m256d va0 = _mm256_set1_pd(a0), va1 = _mm256_set1_pd(a1), va2 = _mm256_set1_pd(a2);
+    int j = 0;
+    for (; j + 4 <= nt; j += 4) {
+        const __m256d c = _mm256_loadu_pd(c2 + j);
+        const __m256d x = _mm256_add_pd(_mm256_mul_pd(c, va0), _mm256_loadu_pd(b0 + j));
+        const __m256d y = _mm256_add_pd(_mm256_mul_pd(c, va1), _mm256_loadu_pd(b1 + j));
+        _mm256_storeu_pd(sn + j, _mm256_add_pd(_mm256_mul_pd(c, va2), _mm256_loadu_pd(b2 + j)));
+        _mm256_storeu_pd(cs + j,
+                         _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(x, x), _mm256_mul_pd(y, y))));
+    }
+    return j;
+}
+
 struct PanContext {
     const RangesRef& ranges;
     const LevelRays& rays;
@@ -514,7 +533,12 @@ __attribute__((always_inline)) inline void slope_pans(const PanContext& c, int k
         if (!rays.identity()) {
             const double a0 = rays.a(0)[k], a1 = rays.a(1)[k], a2 = rays.a(2)[k];
             const double *b0 = rays.b(0), *b1 = rays.b(1), *b2 = rays.b(2);
-            for (int j = 0; j < nt; ++j) {
+            int j0 = 0;
+            if constexpr (kWide) {
+                j0 = levelled_pan_wide(trig.c2.data(), a0, a1, a2, b0, b1, b2, pan_sn.data(),
+                                       pan_cs.data(), nt);
+            }
+            for (int j = j0; j < nt; ++j) {
                 const double c2 = trig.c2[j];
                 const double x = c2 * a0 + b0[j], y = c2 * a1 + b1[j];
                 pan_sn[j] = c2 * a2 + b2[j];
@@ -565,7 +589,11 @@ __attribute__((always_inline)) inline void slope_pans(const PanContext& c, int k
         if (passes == 0) best = search_impl<kWide>(ws, n, options.min_points);
         for (int pass = 0; pass < passes; ++pass) {
             const double b = pass > 0 && best.s < n ? best.b : 0.0;
-            noise_weights<kWide>(ws.sn.data(), ws.cs.data(), b, ws.w1.data(), n);
+            if (b == 0.0) {  // flat ground: the ground weights
+                std::copy_n(ws.w0.begin(), n, ws.w1.begin());
+            } else {
+                noise_weights<kWide>(ws.sn.data(), ws.cs.data(), b, ws.w1.data(), n);
+            }
             best = search_impl<kWide>(ws, n, options.min_points);
         }
         const double flat_cost = ws.left[n];
