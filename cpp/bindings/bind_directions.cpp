@@ -12,15 +12,16 @@ namespace bubble::py {
 
 namespace {
 
-// One row per direction, columns in the order of bubble_explore.directions.Direction (status
-// as 0 accepted, 1 narrow, 2 inaccessible): a matrix crosses the boundary far faster than dicts.
-Eigen::MatrixXd ToMatrix(const std::vector<Direction>& v) {
-    Eigen::MatrixXd out(static_cast<Eigen::Index>(v.size()), 14);
+// Directions as tuples in the field order of bubble_explore.directions.Direction.
+pybind11::list ToTuples(const std::vector<Direction>& v) {
+    namespace py = pybind11;
+    static const char* const kStatus[] = {"accepted", "narrow", "inaccessible"};
+    py::list out(v.size());
     for (size_t i = 0; i < v.size(); ++i) {
         const Direction& d = v[i];
-        out.row(static_cast<Eigen::Index>(i)) << d.pan, d.tilt, d.pan_index, d.tilt_index,
-            d.extension_cells, d.extension, d.range, d.utility, d.width, d.component, d.piece,
-            d.pieces, static_cast<int>(d.status), d.extension_row;
+        out[i] = py::make_tuple(d.pan, d.tilt, d.pan_index, d.tilt_index, d.extension_cells,
+                                d.extension, d.range, d.utility, d.width, d.component, d.piece,
+                                d.pieces, kStatus[static_cast<int>(d.status)], d.extension_row);
     }
     return out;
 }
@@ -82,11 +83,11 @@ void bind_directions(pybind11::module_& m) {
         .def_readonly("open_range", &DirectionsResult::open_range)
         .def_readonly("sensor_height", &DirectionsResult::sensor_height)
         .def_property_readonly("directions",
-                               [](const DirectionsResult& r) { return ToMatrix(r.directions); })
+                               [](const DirectionsResult& r) { return ToTuples(r.directions); })
         .def_property_readonly("narrow",
-                               [](const DirectionsResult& r) { return ToMatrix(r.narrow); })
+                               [](const DirectionsResult& r) { return ToTuples(r.narrow); })
         .def_property_readonly("inaccessible",
-                               [](const DirectionsResult& r) { return ToMatrix(r.inaccessible); });
+                               [](const DirectionsResult& r) { return ToTuples(r.inaccessible); });
 
     m.def(
         "_find_directions",

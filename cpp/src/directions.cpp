@@ -122,10 +122,15 @@ inline void BinarizeCell(double r, double t1, double sj, double floor_z, double&
     nearest = obst && r < nb ? r : nb;
 }
 
-void BinarizeRowScalar(const double* row, int n, double t1, double sj, double floor_z,
+// Returns whether the row has a candidate.
+bool BinarizeRowScalar(const double* row, int n, double t1, double sj, double floor_z,
                        double* nearest, std::uint8_t* ex, std::uint8_t* bl, std::uint8_t* bi) {
-    for (int k = 0; k < n; ++k)
+    std::uint8_t any = 0;
+    for (int k = 0; k < n; ++k) {
         BinarizeCell(row[k], t1, sj, floor_z, nearest[k], ex[k], bl[k], bi[k]);
+        any |= bi[k];
+    }
+    return any != 0;
 }
 
 bool AnyNegativeScalar(const double* row, int n) {
@@ -167,35 +172,54 @@ __attribute__((target("avx2"))) RowSums SumRowAvx2(const double* row, int n, dou
 }
 
 // Bytes 0 / 1 of four flags from a 4-bit mask.
-constexpr std::uint32_t kFlagBytes[16] = {
-    0x00000000, 0x00000001, 0x00000100, 0x00000101, 0x00010000, 0x00010001, 0x00010100, 0x00010101,
-    0x01000000, 0x01000001, 0x01000100, 0x01000101, 0x01010000, 0x01010001, 0x01010100, 0x01010101};
+// Bytes 0 / 1 of eight flags from an 8-bit mask.
+struct FlagBytes {
+    std::uint64_t bytes[256];
+};
+constexpr FlagBytes MakeFlagBytes() {
+    FlagBytes t{};
+    for (int m = 0; m < 256; ++m)
+        for (int b = 0; b < 8; ++b)
+            if ((m >> b) & 1) t.bytes[m] |= std::uint64_t{1} << (8 * b);
+    return t;
+}
+constexpr FlagBytes kFlagBytes = MakeFlagBytes();
 
-inline void StoreFlags(std::uint8_t* p, int mask) { std::memcpy(p, &kFlagBytes[mask], 4); }
+inline void StoreFlags(std::uint8_t* p, int mask) { std::memcpy(p, &kFlagBytes.bytes[mask], 8); }
 
-__attribute__((target("avx2"))) void BinarizeRowAvx2(const double* row, int n, double t1, double sj,
+__attribute__((target("avx2"))) bool BinarizeRowAvx2(const double* row, int n, double t1, double sj,
                                                      double floor_z, double* nearest,
                                                      std::uint8_t* ex, std::uint8_t* bl,
                                                      std::uint8_t* bi) {
     const __m256d tau = _mm256_set1_pd(t1), s = _mm256_set1_pd(sj);
     const __m256d fz = _mm256_set1_pd(floor_z), inf = _mm256_set1_pd(kInf);
+    int any = 0;
     int k = 0;
-    for (; k + 4 <= n; k += 4) {
-        const __m256d r = _mm256_loadu_pd(row + k);
-        const __m256d nb = _mm256_loadu_pd(nearest + k);
-        const int e = _mm256_movemask_pd(_mm256_cmp_pd(r, tau, _CMP_LE_OQ));
-        const int b = _mm256_movemask_pd(_mm256_cmp_pd(nb, tau, _CMP_LT_OQ));
-        const int v = _mm256_movemask_pd(_mm256_cmp_pd(r, r, _CMP_EQ_OQ));
+    for (; k + 8 <= n; k += 8) {
+        int e = 0, b = 0, v = 0;
+        for (int h = 0; h < 2; ++h) {
+            const __m256d r = _mm256_loadu_pd(row + k + 4 * h);
+            const __m256d nb = _mm256_loadu_pd(nearest + k + 4 * h);
+            e |= _mm256_movemask_pd(_mm256_cmp_pd(r, tau, _CMP_LE_OQ)) << (4 * h);
+            b |= _mm256_movemask_pd(_mm256_cmp_pd(nb, tau, _CMP_LT_OQ)) << (4 * h);
+            v |= _mm256_movemask_pd(_mm256_cmp_pd(r, r, _CMP_EQ_OQ)) << (4 * h);
+            const __m256d obst =
+                _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(r, inf, _CMP_LT_OQ),
+                                            _mm256_cmp_pd(_mm256_mul_pd(r, s), fz, _CMP_GT_OQ)),
+                              _mm256_cmp_pd(r, nb, _CMP_LT_OQ));
+            _mm256_storeu_pd(nearest + k + 4 * h, _mm256_blendv_pd(nb, r, obst));
+        }
+        const int c = v & ~(e | b);
         StoreFlags(ex + k, e);
         StoreFlags(bl + k, b);
-        StoreFlags(bi + k, v & ~(e | b));
-        const __m256d obst =
-            _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(r, inf, _CMP_LT_OQ),
-                                        _mm256_cmp_pd(_mm256_mul_pd(r, s), fz, _CMP_GT_OQ)),
-                          _mm256_cmp_pd(r, nb, _CMP_LT_OQ));
-        _mm256_storeu_pd(nearest + k, _mm256_blendv_pd(nb, r, obst));
+        StoreFlags(bi + k, c);
+        any |= c;
     }
-    for (; k < n; ++k) BinarizeCell(row[k], t1, sj, floor_z, nearest[k], ex[k], bl[k], bi[k]);
+    for (; k < n; ++k) {
+        BinarizeCell(row[k], t1, sj, floor_z, nearest[k], ex[k], bl[k], bi[k]);
+        any |= bi[k];
+    }
+    return any != 0;
 }
 
 __attribute__((target("avx2"))) bool AnyNegativeAvx2(const double* row, int n) {
@@ -215,21 +239,19 @@ bool HasAvx2() {
 RowSums SumRow(const double* row, int n, double rf) {
     return HasAvx2() ? SumRowAvx2(row, n, rf) : SumRowScalar(row, n, rf);
 }
-void BinarizeRow(const double* row, int n, double t1, double sj, double floor_z, double* nearest,
+bool BinarizeRow(const double* row, int n, double t1, double sj, double floor_z, double* nearest,
                  std::uint8_t* ex, std::uint8_t* bl, std::uint8_t* bi) {
-    if (HasAvx2())
-        BinarizeRowAvx2(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
-    else
-        BinarizeRowScalar(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
+    return HasAvx2() ? BinarizeRowAvx2(row, n, t1, sj, floor_z, nearest, ex, bl, bi)
+                     : BinarizeRowScalar(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
 }
 bool AnyNegative(const double* row, int n) {
     return HasAvx2() ? AnyNegativeAvx2(row, n) : AnyNegativeScalar(row, n);
 }
 #else
 RowSums SumRow(const double* row, int n, double rf) { return SumRowScalar(row, n, rf); }
-void BinarizeRow(const double* row, int n, double t1, double sj, double floor_z, double* nearest,
+bool BinarizeRow(const double* row, int n, double t1, double sj, double floor_z, double* nearest,
                  std::uint8_t* ex, std::uint8_t* bl, std::uint8_t* bi) {
-    BinarizeRowScalar(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
+    return BinarizeRowScalar(row, n, t1, sj, floor_z, nearest, ex, bl, bi);
 }
 bool AnyNegative(const double* row, int n) { return AnyNegativeScalar(row, n); }
 #endif
@@ -502,35 +524,41 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     out.explored.bottomRows(nt - na).setZero();
     out.blocked.bottomRows(nt - na).setZero();
     out.binary.bottomRows(nt - na).setZero();
-    out.labels.bottomRows(nt - na).setZero();
     sc.nearest.assign(np, kInf);
+    int lo = na, hi = -1;  // the parallels with a candidate: lo .. hi
     for (int j = 0; j < na; ++j) {
-        BinarizeRow(row_ptr(j), np, out.tau1[j], ground_model ? sin_t[j] : 0.0, floor_z,
-                    sc.nearest.data(), out.explored.row(j).data(), out.blocked.row(j).data(),
-                    out.binary.row(j).data());
+        if (BinarizeRow(row_ptr(j), np, out.tau1[j], ground_model ? sin_t[j] : 0.0, floor_z,
+                        sc.nearest.data(), out.explored.row(j).data(), out.blocked.row(j).data(),
+                        out.binary.row(j).data())) {
+            lo = std::min(lo, j);
+            hi = j;
+        }
     }
 
-    // Connected components (OpenCV), written into the result's label buffer, then merged across
-    // the seam between pan n-1 and pan 0.
+    // Connected components (OpenCV) of the parallels lo .. hi, written into the result's label
+    // buffer, then merged across the seam between pan n-1 and pan 0.
+    const int nl = hi - lo + 1;
+    out.labels.topRows(nl > 0 ? lo : nt).setZero();
+    if (nl > 0) out.labels.bottomRows(nt - 1 - hi).setZero();
     int n_raw = 1;
-    if (na > 0) {
-        const cv::Mat bin(na, np, CV_8U, out.binary.data());
-        cv::Mat lab(na, np, CV_32S, out.labels.data());
+    if (nl > 0) {
+        const cv::Mat bin(nl, np, CV_8U, out.binary.row(lo).data());
+        cv::Mat lab(nl, np, CV_32S, out.labels.row(lo).data());
         cv::parallel_for_(cv::Range(0, 1), SerialLabel(bin, lab, params.connectivity, n_raw));
-        if (lab.data != reinterpret_cast<uchar*>(out.labels.data())) {  // not expected
-            cv::Mat dst(na, np, CV_32S, out.labels.data());
+        if (lab.data != reinterpret_cast<uchar*>(out.labels.row(lo).data())) {  // not expected
+            cv::Mat dst(nl, np, CV_32S, out.labels.row(lo).data());
             lab.copyTo(dst);
         }
     }
     Dsu& dsu = sc.dsu;
     dsu.Reset(n_raw);
-    for (int j = 0; j < na; ++j) {
+    for (int j = lo; j <= hi; ++j) {
         const int a = out.labels(j, np - 1);
         if (a == 0) continue;
         for (int dj = -1; dj <= 1; ++dj) {
             if (dj != 0 && params.connectivity == 4) continue;
             const int jj = j + dj;
-            if (jj < 0 || jj >= na) continue;
+            if (jj < lo || jj > hi) continue;
             const int b = out.labels(jj, 0);
             if (b != 0) dsu.Unite(a, b);
         }
@@ -543,7 +571,7 @@ DirectionsResult FindDirections(const BubbleGrid& grid, const Eigen::Ref<const S
     sc.runs.clear();
     sc.run_comp.clear();
     int m = 0;
-    for (int j = 0; j < na; ++j) {
+    for (int j = lo; j <= hi; ++j) {
         // Runs of candidate cells in kappa; a run is connected, so it carries a single label.
         const std::uint8_t* bin = out.binary.row(j).data();
         std::int32_t* row = out.labels.row(j).data();

@@ -75,7 +75,23 @@ class DirectionParams:
     step_height: float = 0.15
     connectivity: int = 8
 
+    # The core's copy of the parameters is built once and dropped whenever a field changes.
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+        self.__dict__.pop("_core_params", None)
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_core_params", None)
+        return state
+
     def _to_core(self) -> _core._DirectionParams:
+        p = self.__dict__.get("_core_params")
+        if p is None:
+            p = self.__dict__["_core_params"] = self._build_core()
+        return p
+
+    def _build_core(self) -> _core._DirectionParams:
         p = _core._DirectionParams()
         if self.block_rule not in _BLOCK_RULES:
             raise ValueError(
@@ -261,24 +277,15 @@ def _traversable(traversable, n_pan: int) -> np.ndarray | None:
     return np.ascontiguousarray(t != 0, dtype=np.uint8)
 
 
-_INT_FIELDS = (2, 3, 4, 9, 10, 11)
-
-
 def _direction(d: dict) -> Direction:
     d = dict(d)
     d["status"] = _STATUS[d["status"]]
     return Direction(**d)
 
 
-def _directions(m: np.ndarray) -> list:
-    out = []
-    for row in m.tolist():
-        for i in _INT_FIELDS:
-            row[i] = int(row[i])
-        row[12] = _STATUS[int(row[12])]
-        row[13] = int(row[13])
-        out.append(Direction(*row))
-    return out
+def _directions(rows: list) -> list:
+    """Directions from the core's tuples (already in Direction's field order and types)."""
+    return list(map(Direction._make, rows))
 
 
 def find(
@@ -304,12 +311,16 @@ def find(
     Raises ValueError for mismatched shapes, an all-NaN bubble or bad parameters; TypeError for
     wrong types.
     """
-    params = DirectionParams() if params is None else params
-    if not isinstance(params, DirectionParams):
+    if params is None:
+        params = _DEFAULT_PARAMS
+    elif not isinstance(params, DirectionParams):
         raise TypeError(f"params must be a DirectionParams, got {type(params).__name__}")
     g, ranges = _unpack(bubble, grid)
     trav = _traversable(traversable, g.n_pan)
     return DirectionsResult._from_core(_core._find_directions(g, ranges, params._to_core(), trav))
+
+
+_DEFAULT_PARAMS = DirectionParams()  # never handed out, so never changed
 
 
 # ---------------------------------------------------------------------------------------------
