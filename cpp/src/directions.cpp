@@ -145,20 +145,22 @@ bool AnyNegativeScalar(const double* row, int n) {
 __attribute__((target("avx2"))) RowSums SumRowAvx2(const double* row, int n, double rf) {
     const __m256d zero = _mm256_setzero_pd(), inf = _mm256_set1_pd(kInf);
     const __m256d ref = _mm256_set1_pd(rf);
-    __m256d a1 = zero, a2 = zero, am = _mm256_set1_pd(-kInf), neg = zero;
+    __m256d a1 = zero, a2 = zero, am = _mm256_set1_pd(-kInf), sign = zero;
     __m256i cf = _mm256_setzero_si256(), ci = _mm256_setzero_si256();
     int k = 0;
     for (; k + 4 <= n; k += 4) {
         const __m256d r = _mm256_loadu_pd(row + k);
-        const __m256d fin = _mm256_cmp_pd(_mm256_sub_pd(r, r), zero, _CMP_EQ_OQ);
+        const __m256d rr = _mm256_sub_pd(r, r);  // 0 if finite, NaN otherwise
+        const __m256d fin = _mm256_cmp_pd(rr, zero, _CMP_EQ_OQ);
         const __m256d d = _mm256_and_pd(_mm256_sub_pd(r, ref), fin);
         a1 = _mm256_add_pd(a1, d);
         a2 = _mm256_add_pd(a2, _mm256_mul_pd(d, d));
         cf = _mm256_sub_epi64(cf, _mm256_castpd_si256(fin));
         ci = _mm256_sub_epi64(ci, _mm256_castpd_si256(_mm256_cmp_pd(r, inf, _CMP_EQ_OQ)));
-        // max(x, am) is (x > am ? x : am) = std::max(am, x): one max on the dependency chain.
-        am = _mm256_max_pd(_mm256_blendv_pd(_mm256_set1_pd(-kInf), r, fin), am);
-        neg = _mm256_or_pd(neg, _mm256_cmp_pd(r, zero, _CMP_LT_OQ));
+        // r - rr is r exactly if finite (-0 included) and NaN otherwise; max(x, am) returns am
+        // when x is NaN and is (x > am ? x : am) = std::max(am, x) otherwise.
+        am = _mm256_max_pd(_mm256_sub_pd(r, rr), am);
+        sign = _mm256_or_pd(sign, r);  // any sign bit set: checked exactly below
     }
     Lanes l;
     _mm256_storeu_pd(l.a1, a1);
@@ -166,7 +168,7 @@ __attribute__((target("avx2"))) RowSums SumRowAvx2(const double* row, int n, dou
     _mm256_storeu_pd(l.am, am);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(l.cf), cf);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(l.ci), ci);
-    l.neg = _mm256_movemask_pd(neg) != 0;
+    l.neg = _mm256_movemask_pd(sign) != 0 && AnyNegativeScalar(row, k);
     for (; k < n; ++k) SumCell(row[k], rf, 0, l);
     return Combine(l);
 }
@@ -192,7 +194,7 @@ __attribute__((target("avx2"))) bool BinarizeRowAvx2(const double* row, int n, d
                                                      std::uint8_t* ex, std::uint8_t* bl,
                                                      std::uint8_t* bi) {
     const __m256d tau = _mm256_set1_pd(t1), s = _mm256_set1_pd(sj);
-    const __m256d fz = _mm256_set1_pd(floor_z), inf = _mm256_set1_pd(kInf);
+    const __m256d fz = _mm256_set1_pd(floor_z);
     int any = 0;
     int k = 0;
     for (; k + 8 <= n; k += 8) {
@@ -203,10 +205,9 @@ __attribute__((target("avx2"))) bool BinarizeRowAvx2(const double* row, int n, d
             e |= _mm256_movemask_pd(_mm256_cmp_pd(r, tau, _CMP_LE_OQ)) << (4 * h);
             b |= _mm256_movemask_pd(_mm256_cmp_pd(nb, tau, _CMP_LT_OQ)) << (4 * h);
             v |= _mm256_movemask_pd(_mm256_cmp_pd(r, r, _CMP_EQ_OQ)) << (4 * h);
-            const __m256d obst =
-                _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(r, inf, _CMP_LT_OQ),
-                                            _mm256_cmp_pd(_mm256_mul_pd(r, s), fz, _CMP_GT_OQ)),
-                              _mm256_cmp_pd(r, nb, _CMP_LT_OQ));
+            // r < nb also rules out +inf (nb <= +inf) and NaN, as r < +inf does in the scalar form.
+            const __m256d obst = _mm256_and_pd(_mm256_cmp_pd(_mm256_mul_pd(r, s), fz, _CMP_GT_OQ),
+                                               _mm256_cmp_pd(r, nb, _CMP_LT_OQ));
             _mm256_storeu_pd(nearest + k + 4 * h, _mm256_blendv_pd(nb, r, obst));
         }
         const int c = v & ~(e | b);
