@@ -121,6 +121,44 @@ def test_core_matches_numpy_reference(seed):
             assert x.utility == pytest.approx(y.utility, rel=1e-9)
 
 
+@pytest.mark.parametrize(
+    "f_h_deg, rule, connectivity, open_range",
+    [(0.0, "ground_aware", 4, None), (-10.0, "thesis", 8, None), (10.0, "ground_aware", 8, 12.0)],
+)
+def test_core_matches_numpy_reference_variants(f_h_deg, rule, connectivity, open_range):
+    """Other f_H, blocking rules and connectivity; pans not a multiple of the SIMD width."""
+    rng = np.random.default_rng(7)
+    g = BubbleGrid(333, -25 * DEG, 15 * DEG, 21)
+    a, ph = 2.0 * rng.random(5), 2 * math.pi * rng.random(5)
+    r = scene(g, 0.5, lambda p: 7.0 + sum(a[i] * np.cos((i + 1) * p + ph[i]) for i in range(5)))
+    r[rng.random(r.shape) < 0.05] = np.nan
+    r[2, ::7] = -0.0  # a signed zero is a valid range
+    r[3, ::11] = -np.nan  # so is a NaN with its sign bit set
+    params = D.DirectionParams(
+        f_h=f_h_deg * DEG, block_rule=rule, connectivity=connectivity, open_range=open_range,
+        tau2=50 * DEG, nu_star=25 * DEG,
+    )  # fmt: skip
+    fast = D.find(r, params, grid=g)
+    ref = D.find_numpy(r, params, grid=g)
+    np.testing.assert_allclose(fast.tau1, ref.tau1, rtol=1e-12)
+    for name in ("explored", "blocked", "binary", "labels"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+    assert fast.num_components == ref.num_components and fast.horizon_row == ref.horizon_row
+    key = [(d.pan_index, d.tilt_index, d.extension_cells, d.status) for d in fast.directions]
+    assert key == [(d.pan_index, d.tilt_index, d.extension_cells, d.status) for d in ref.directions]
+    assert len(fast.narrow) == len(ref.narrow)
+
+
+@pytest.mark.parametrize("j, k", [(0, 0), (5, 331), (5, 332), (12, 100), (20, 332)])
+def test_negative_range_anywhere_raises(j, k):
+    g = BubbleGrid(333, -25 * DEG, 15 * DEG, 21)
+    r = scene(g, 0.5, lambda p: np.full_like(p, 4.0))
+    r[2, 5] = -0.0
+    r[j, k] = -1e-12
+    with pytest.raises(ValueError, match=">= 0"):
+        D.find(r, grid=g)
+
+
 def test_traversability_drops_and_reports(grid):
     r = scene(grid, 0.5, corridor(1.0))
     trav = np.ones(grid.n_pan, dtype=bool)
@@ -185,3 +223,20 @@ def test_simulated_office_corridor_axis():
     assert len(res.directions) >= 2
     world_headings = sorted(np.cos(res.pans[:2] + alpha))
     assert world_headings[0] < -0.99 and world_headings[1] > 0.99
+
+
+def test_result_arrays_outlive_the_result(grid):
+    """The arrays are views of the core's buffers; they keep them alive on their own."""
+    import gc
+
+    r = scene(grid, 0.5, corridor(1.0))
+    ref = D.find_numpy(r, grid=grid)
+    res = D.find(r, grid=grid)
+    labels, binary, tau1 = res.labels, res.binary, res.tau1
+    assert res.labels is labels  # fetched once
+    del res
+    gc.collect()
+    D.find(r * 2.0, grid=grid)  # another call must not reuse those buffers
+    np.testing.assert_array_equal(labels, ref.labels)
+    np.testing.assert_array_equal(binary, ref.binary)
+    np.testing.assert_allclose(tau1, ref.tau1, rtol=1e-12)
