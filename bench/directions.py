@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -25,6 +26,25 @@ def _best_of(fn, repeat: int, number: int) -> float:
             fn()
         best = min(best, (time.perf_counter() - t0) / number)
     return best
+
+
+def _interleaved(fns: dict, rounds: int, numbers: dict) -> dict:
+    """Best time per call of each function, rounds interleaved so that every one sees the same
+    machine load (the machine may be shared)."""
+    best = dict.fromkeys(fns, math.inf)
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            best[name] = min(best[name], _best_of(fn, 1, numbers[name]))
+    return best
+
+
+def _touch(res):
+    """Read every field of a result (views, scalars and lists), as a viewer would."""
+    return (
+        res.tau1, res.explored, res.blocked, res.binary, res.labels, res.num_components,
+        res.horizon_row, res.open_range, res.sensor_height, res.directions, res.narrow,
+        res.inaccessible,
+    )  # fmt: skip
 
 
 def _bubbles():
@@ -51,57 +71,109 @@ def _same(a, b) -> bool:
         for n in ("explored", "blocked", "binary", "labels")
     ):
         return False
-    da = [(d.pan_index, d.extension_cells, round(d.utility, 9)) for d in a.directions]
-    db = [(d.pan_index, d.extension_cells, round(d.utility, 9)) for d in b.directions]
-    return da == db and len(a.narrow) == len(b.narrow)
+    if not np.allclose(a.tau1, b.tau1, rtol=1e-12, equal_nan=True):
+        return False
+
+    def key(ds, full=True):
+        if not full:  # see below
+            return [(d.pan_index, d.extension_cells, d.status) for d in ds]
+        return [
+            (d.pan_index, d.tilt_index, d.extension_cells, d.status, round(d.utility, 9))
+            for d in ds
+        ]
+
+    # Removed (narrow) components are compared without tilt_index and utility: when a mean tilt
+    # lies exactly halfway between two parallels, the core rounds half away from zero (lround)
+    # and the reference half to even (Python round), which picks the other parallel's range.
+    return (
+        key(a.directions) == key(b.directions)
+        and key(a.inaccessible) == key(b.inaccessible)
+        and key(a.narrow, full=False) == key(b.narrow, full=False)
+    )
 
 
 def main(out_dir) -> dict:
+    from bubble_explore import _core
     from bubble_explore import directions as D
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cases = {}
+    load_before = os.getloadavg()[0]
     for name, bubble in _bubbles().items():
         fast = D.find(bubble)
         ref = D.find_numpy(bubble)
         if not _same(fast, ref):
             raise RuntimeError(f"{name}: core and numpy reference disagree")
-        t_core = _best_of(lambda b=bubble: D.find(b), repeat=7, number=20)
-        t_ref = _best_of(lambda b=bubble: D.find_numpy(b), repeat=5, number=3)
+        g, ranges = D._unpack(bubble, None)
+        core_params = D.DirectionParams()._to_core()
+        t = _interleaved(
+            {
+                "find": lambda b=bubble: D.find(b),
+                "find_all": lambda b=bubble: _touch(D.find(b)),
+                "core": lambda g=g, r=ranges, p=core_params: _core._find_directions(g, r, p, None),
+                "numpy": lambda b=bubble: D.find_numpy(b),
+            },
+            rounds=15,
+            numbers={"find": 40, "find_all": 40, "core": 40, "numpy": 3},
+        )
         cases[name] = {
             "shape": list(bubble.ranges.shape),
             "components": fast.num_components,
             "directions": len(fast.directions),
             "narrow": len(fast.narrow),
-            "core_ms": 1e3 * t_core,
-            "numpy_scipy_ms": 1e3 * t_ref,
-            "speedup": t_ref / t_core,
+            "core_ms": 1e3 * t["find"],
+            "core_all_fields_ms": 1e3 * t["find_all"],
+            "cpp_only_ms": 1e3 * t["core"],
+            "wrapper_ms": 1e3 * (t["find"] - t["core"]),
+            "numpy_scipy_ms": 1e3 * t["numpy"],
+            "speedup": t["numpy"] / t["find"],
+            "speedup_all_fields": t["numpy"] / t["find_all"],
         }
     result = {
         "benchmark": "directions.find vs numpy + scipy.ndimage.label (same rules, same output)",
         "target_speedup": 20.0,
         "cases": cases,
         "min_speedup": min(c["speedup"] for c in cases.values()),
-        "machine": {"platform": platform.platform(), "python": sys.version.split()[0]},
-        "timing": "best of repeats, one thread, same process and data",
+        "min_speedup_all_fields": min(c["speedup_all_fields"] for c in cases.values()),
+        "machine": {
+            "platform": platform.platform(),
+            "python": sys.version.split()[0],
+            "cpus": os.cpu_count(),
+            "load_average_1min": [load_before, os.getloadavg()[0]],
+        },
+        "timing": "best of 15 interleaved rounds per function, one thread, same process and data; "
+        "the machine is shared, so its load is recorded",
     }
     (out_dir / "directions.json").write_text(json.dumps(result, indent=2) + "\n")
     lines = [
         "# directions.find (thesis 3.2.1)",
         "",
         "C++ core vs numpy + scipy.ndimage.label of the same rules; outputs checked identical.",
+        "`find`: the call as used (directions built, other fields fetched on access);",
+        "`all fields`: find and read every field (masks, labels, narrow, inaccessible);",
+        "`C++`: the core call alone (the rest of `find` is the Python wrapper).",
         "",
-        "| bubble | shape | components | directions | core ms | numpy+scipy ms | speedup |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| bubble | shape | components | directions | find ms | all fields ms | C++ ms "
+        "| numpy+scipy ms | speedup | speedup all fields |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, c in cases.items():
         lines.append(
             f"| {name} | {c['shape'][0]}x{c['shape'][1]} | {c['components']} | "
-            f"{c['directions']} | {c['core_ms']:.3f} | {c['numpy_scipy_ms']:.2f} | "
-            f"{c['speedup']:.1f}x |"
+            f"{c['directions']} | {c['core_ms']:.3f} | {c['core_all_fields_ms']:.3f} | "
+            f"{c['cpp_only_ms']:.3f} | {c['numpy_scipy_ms']:.2f} | {c['speedup']:.1f}x | "
+            f"{c['speedup_all_fields']:.1f}x |"
         )
-    lines += ["", f"Target >= 20x; minimum measured {result['min_speedup']:.1f}x.", ""]
+    la = result["machine"]["load_average_1min"]
+    lines += [
+        "",
+        f"Target >= 20x; minimum measured {result['min_speedup']:.1f}x "
+        f"({result['min_speedup_all_fields']:.1f}x reading every field).",
+        f"Shared machine: {result['machine']['cpus']} CPUs, 1-min load average "
+        f"{la[0]:.1f} before / {la[1]:.1f} after.",
+        "",
+    ]
     (out_dir / "directions.md").write_text("\n".join(lines))
     print("\n".join(lines))
     return result
