@@ -44,17 +44,22 @@ def run_compare(seed: int = 0) -> list:
 
     rows = []
     cache = {}  # the baseline does not depend on the variant: run it once per world
-    for (name, world, opts), variant in [(w, v) for w in _worlds() for v in ("thesis", "short")]:
+    variants = ("thesis", "short", "short_m0.4")
+    for (name, world, opts), variant in [(w, v) for w in _worlds() for v in variants]:
         cfg = ExploreConfig()
         cfg.explorer.step_m = opts["step_m"]
         # thesis: depth-first with the thesis' pruning (3.3.4), skip back-tracking, home at the
         # end; short (beyond the thesis): also prune directions whose target would see ground
         # 80 % seen already, back-track to the nearest node with an open direction, and stop
         # when none is left (as the frontier explorer stops) instead of walking home
-        if variant == "short":
+        # short_m0.4: the same, stopping 0.4 m before obstacles instead of 0.6 m (doors and
+        # gaps next to a corridor become reachable)
+        if variant.startswith("short"):
             cfg.explorer.prune_seen = 0.8
             cfg.explorer.backtrack = "nearest"
             cfg.explorer.return_home = False
+        if variant == "short_m0.4":
+            cfg.explorer.margin_m = 0.4
         cfg.explorer.max_moves = opts.get("max_moves", 400)
         cfg.frontier.max_goals = opts.get("max_moves", 400)
         t0 = time.perf_counter()

@@ -24,7 +24,14 @@ Choices (documented, configurable in :class:`bubble_explore.config.ExplorerConfi
   direction with less than ``min_step_m`` of free range is marked failed without moving.
 - back-tracking ``thesis``: return to the previous node on the depth-first stack, node by node;
   ``skip`` (default): drop stacked nodes that have nothing left and drive the shortest known path
-  to the deepest one that has. Both end at the mother node when nothing is left.
+  to the deepest one that has; ``nearest`` (beyond the thesis): to the node with an unexplored
+  direction nearest along known edges. All end at the mother node when nothing is left, unless
+  ``return_home`` is False (stop where the robot is, as a frontier explorer does).
+- ``prune_seen`` (beyond the thesis, off by default): a direction is pruned when a disc of the
+  sensor's ground-seeing radius at its target (inside the world's bounds) is already seen to
+  that fraction by the places' ground rings (clipped to that radius).
+- ``cap_by_free_range`` False (the thesis' nearest-scan runs): the full step, only capped by
+  ``reach_limit`` (a data set's served area).
 - a back-track that arrives where the map says re-localizes on that node (the topological
   assumption of 3.2.2: the robot recognizes visited places).
 """
