@@ -383,7 +383,7 @@ class Explorer:
         self._last_obs: Observation | None = None
 
     # building places
-    def _make_place(self, obs: Observation) -> int:
+    def _make_place(self, obs: Observation, descriptor=None) -> int:
         cfg = self.config
         m = cfg.map
         if self._ground_r is None:
@@ -392,9 +392,11 @@ class Explorer:
             reach = [r for r in reach if r <= obs.max_range]
             self._ground_r = max(reach) if reach else 0.0
         # stored as uint8 log-scale codes: an appearance signature needs no more
-        desc = quantize_descriptor(
-            bubble_descriptor(obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range)
-        )
+        if descriptor is None:
+            descriptor = bubble_descriptor(
+                obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
+            )
+        desc = quantize_descriptor(descriptor)
         cands = []
         if self.directions is not None:
             obst = obstacle_mask(obs, cfg)
@@ -757,7 +759,7 @@ class Explorer:
         if a.node is not None:
             self.map.place(a.node).visits += 1
             return a.node
-        return self._make_place(obs)
+        return self._make_place(obs, desc)
 
     # state for resume
     def state(self) -> dict:

@@ -135,14 +135,16 @@ def bubble_descriptor(
     sub = np.minimum(r[idx], max_range)
     sub = np.where(np.isposinf(r[idx]), max_range, sub)
     out = np.zeros((len(idx), harmonics), dtype=np.float64)
-    for k, row in enumerate(sub):
-        ok = np.isfinite(row)
-        if not ok.any():
-            continue
-        row = np.where(ok, row, row[ok].mean())
-        spec = np.abs(np.fft.rfft(row)) / n_pan
-        h = min(harmonics, spec.size)
-        out[k, :h] = spec[:h]
+    ok = np.isfinite(sub)
+    has = ok.any(axis=1)
+    if has.any():
+        rows_ok = sub[has]
+        ok_h = ok[has]
+        mean = np.where(ok_h, rows_ok, 0.0).sum(axis=1) / ok_h.sum(axis=1)
+        filled = np.where(ok_h, rows_ok, mean[:, None])
+        spec = np.abs(np.fft.rfft(filled, axis=1)) / n_pan
+        h = min(harmonics, spec.shape[1])
+        out[np.nonzero(has)[0], :h] = spec[:, :h]
     return out.astype(np.float32)
 
 
