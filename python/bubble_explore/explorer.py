@@ -29,7 +29,8 @@ Choices (documented, configurable in :class:`bubble_explore.config.ExplorerConfi
   ``return_home`` is False (stop where the robot is, as a frontier explorer does).
 - ``prune_seen`` (beyond the thesis, off by default): a direction is pruned when a disc of the
   sensor's ground-seeing radius at its target (inside the world's bounds) is already seen to
-  that fraction by the places' ground rings (clipped to that radius).
+  that fraction by the places' seen rings (36 uint8 bins per place, stored in the map and
+  counted in its memory: the ground ring clipped to that radius).
 - ``cap_by_free_range`` False (the thesis' nearest-scan runs): the full step, only capped by
   ``reach_limit`` (a data set's served area).
 - a back-track that arrives where the map says re-localizes on that node (the topological
@@ -53,6 +54,8 @@ from bubble_explore.topomap import (
     TopoMap,
     bubble_descriptor,
     quantize_descriptor,
+    seen_ring,
+    seen_ring_polygon,
     wrap_angle,
 )
 
@@ -420,13 +423,18 @@ class Explorer:
         slope = {}
         if self.slope_fn is not None:
             slope = {k: np.asarray(v) for k, v in self.slope_fn(obs).items()}
+        fp = footprint(obs, self.pose)
+        ring = None
+        if cfg.explorer.prune_seen is not None and fp is not None and len(fp) >= 3:
+            ring = seen_ring(self.pose[:2], fp, self._ground_r or obs.max_range)
         i = self.map.add_place(
             self.pose,
             candidates=cands,
             descriptor=desc,
+            seen_ring=ring,
             slope=slope,
             ranges=obs.ranges.astype(np.float32) if m.keep_bubbles else None,
-            footprint=footprint(obs, self.pose),
+            footprint=fp,
             true_pose=None if obs.true_pose is None else np.asarray(obs.true_pose, float).copy(),
             robot=self.robot_id,
         )
@@ -582,14 +590,12 @@ class Explorer:
         from shapely.geometry import Point, box
 
         place = self.map.place(i)
-        if place.footprint is None:
-            return
         # what a bubble at the target would see: a disc of the ground-seeing radius
-        rad = (
-            ex.prune_seen_radius_m
-            or self._ground_r
-            or float(np.percentile(np.hypot(*(np.asarray(place.footprint, float) - place.c).T), 90))
-        )
+        rad = ex.prune_seen_radius_m or self._ground_r
+        if not rad:
+            if place.seen_ring is None:
+                return
+            rad = float(np.percentile(place.seen_ring, 90)) / 10.0
         for k in self.map.place(i).unexplored():
             t = self.map.predicted_target(i, k, ex.step_m, ex.margin_m)
             disc = Point(float(t[0]), float(t[1])).buffer(rad, quad_segs=8)
@@ -600,30 +606,21 @@ class Explorer:
                 self.map.place(i).candidates[k].status = Status.PRUNED
 
     def _seen_area(self):
-        """(ground seen, free space known) in the map frame, grown place by place: the union
-        of the places' rings with their reach clipped to the ground-seeing radius (the highest
-        downward parallel that meets flat ground within range), and unclipped."""
+        """(ground seen, None) in the map frame: the union of the places' compact seen rings
+        (:func:`bubble_explore.topomap.seen_ring`, stored in the map), grown place by place."""
         from shapely.geometry import Polygon
 
         if not hasattr(self, "_seen_ids"):
-            self._seen_ids, self._seen, self._known = set(), None, None
+            self._seen_ids, self._seen = set(), None
         for p in self.map.places():
             if p.id in self._seen_ids:
                 continue
             self._seen_ids.add(p.id)
-            if p.footprint is None or len(p.footprint) < 3:
+            if p.seen_ring is None:
                 continue
-            fp = np.asarray(p.footprint, dtype=np.float64)
-            known = Polygon(fp).buffer(0)
-            if self._ground_r:
-                rel = fp - p.c
-                d = np.hypot(*rel.T)
-                scale = np.minimum(1.0, self._ground_r / np.maximum(d, 1e-9))
-                fp = p.c + rel * scale[:, None]
-            poly = Polygon(fp).buffer(0)
+            poly = Polygon(seen_ring_polygon(p.c, p.seen_ring)).buffer(0)
             self._seen = poly if self._seen is None else self._seen.union(poly)
-            self._known = known if self._known is None else self._known.union(known)
-        return self._seen, self._known
+        return self._seen, None
 
     def _nearest_open(self) -> int | None:
         """The node with an unexplored direction nearest to the current one along known,

@@ -89,6 +89,7 @@ class Place:
     slope: dict = field(default_factory=dict)  # compact slope map arrays (per pan)
     ranges: np.ndarray | None = None  # full range image when keep_bubbles
     footprint: np.ndarray | None = None  # (M, 2) ground ring of the top parallel, map frame
+    seen_ring: np.ndarray | None = None  # (SEEN_BINS,) uint8 dm: ground seen, map-frame bins
     true_pose: np.ndarray | None = None  # simulator truth, for evaluation only
     visits: int = 1
     robot: int = 0
@@ -107,7 +108,8 @@ class Place:
         uint8, :func:`quantize_descriptor`), full ranges only with ``keep_bubbles``; the
         ground ring kept for the coverage metric counts only with ``footprint``."""
         n = 3 * 4 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
-        for arr in (self.descriptor, self.ranges, self.footprint if footprint else None):
+        arrs = (self.descriptor, self.seen_ring, self.ranges, self.footprint if footprint else None)
+        for arr in arrs:
             if arr is not None:
                 n += arr.nbytes
         n += sum(np.asarray(v).nbytes for v in self.slope.values())
@@ -159,6 +161,30 @@ CANDIDATE_DTYPE = np.dtype(
 )  # fmt: skip
 EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f4"), ("flags", "u1")])
 STATUS_CODES = {"unexplored": 0, "taken": 1, "pruned": 2, "failed": 3}
+
+
+SEEN_BINS = 36  # 10 degree bins of a place's seen-ground ring
+
+
+def seen_ring(center, footprint, radius: float) -> np.ndarray:
+    """A place's seen ground as a compact ring: per 10 degree map-frame bin the nearest ground
+    ring point (``footprint``, map frame) around ``center``, clipped to ``radius`` (at most
+    25.5 m), in uint8 decimetres; a bin with no point is 0 (nothing claimed seen)."""
+    rel = np.asarray(footprint, dtype=np.float64) - np.asarray(center, dtype=np.float64)[:2]
+    d = np.minimum(np.hypot(*rel.T), min(float(radius), 25.5))
+    b = np.floor(np.arctan2(rel[:, 1], rel[:, 0]) % (2 * math.pi) / (2 * math.pi) * SEEN_BINS)
+    ring = np.full(SEEN_BINS, np.inf)
+    np.minimum.at(ring, np.clip(b.astype(int), 0, SEEN_BINS - 1), d)
+    ring[~np.isfinite(ring)] = 0.0
+    return np.floor(ring * 10.0).astype(np.uint8)
+
+
+def seen_ring_polygon(center, ring: np.ndarray) -> np.ndarray:
+    """(SEEN_BINS, 2) map-frame vertices of a :func:`seen_ring` (bin centres)."""
+    a = (np.arange(SEEN_BINS) + 0.5) * 2 * math.pi / SEEN_BINS
+    d = np.asarray(ring, dtype=np.float64) / 10.0
+    c = np.asarray(center, dtype=np.float64)[:2]
+    return np.column_stack([c[0] + d * np.cos(a), c[1] + d * np.sin(a)])
 
 
 def quantize_descriptor(d: np.ndarray) -> np.ndarray:
@@ -388,7 +414,11 @@ class TopoMap:
             dtype=EDGE_DTYPE,
         )  # fmt: skip
         for p in ps:
-            for name, arr in (("descriptor", p.descriptor), ("ranges", p.ranges)):
+            for name, arr in (
+                ("descriptor", p.descriptor),
+                ("seen_ring", p.seen_ring),
+                ("ranges", p.ranges),
+            ):
                 if arr is not None:
                     out[f"{name}_{p.id}"] = np.asarray(arr)
             if footprints and p.footprint is not None:
@@ -419,6 +449,8 @@ class TopoMap:
                 arrays[f"descriptor_{p.id}"] = p.descriptor
             if p.ranges is not None:
                 arrays[f"ranges_{p.id}"] = p.ranges
+            if p.seen_ring is not None:
+                arrays[f"seen_ring_{p.id}"] = p.seen_ring
             if p.footprint is not None:
                 arrays[f"footprint_{p.id}"] = p.footprint
             for key, val in p.slope.items():
@@ -487,6 +519,7 @@ class TopoMap:
                 descriptor=arrays.get(f"descriptor_{i}"),
                 ranges=arrays.get(f"ranges_{i}"),
                 footprint=arrays.get(f"footprint_{i}"),
+                seen_ring=arrays.get(f"seen_ring_{i}"),
                 slope={k: arrays[f"slope_{i}_{k}"] for k in n.get("slope_keys", [])},
                 true_pose=None if n["true_pose"] is None else np.array(n["true_pose"]),
                 visits=int(n["visits"]),

@@ -256,20 +256,22 @@ def test_explore_returns_paths_graph_and_metrics():
 
 
 def test_prune_seen_drops_directions_into_seen_ground_only():
-    # the robot has seen a 30 m disc around the mother; a second place 10 m east sees the same
-    from bubble_explore.topomap import Candidate
+    # the robot has seen a 15 m disc around the mother and one 20 m west; candidates 5 m out
+    from bubble_explore.topomap import Candidate, seen_ring
 
-    cfg = _cfg(step=10.0, tau_p=4.0)
+    cfg = _cfg(step=5.0, tau_p=2.0)
     cfg.explorer.prune_seen = 0.9
     ex = Explorer(cfg, (0, 0, 0))
     ang = np.linspace(0, 2 * np.pi, 120, endpoint=False)
-    ring = np.stack([30 * np.cos(ang), 30 * np.sin(ang)], 1).astype(np.float32)
-    a = ex.map.add_place((0, 0, 0), footprint=ring)
-    b = ex.map.add_place((-40, 0, 0), footprint=ring + np.float32([-40, 0]))
+    ring = np.stack([15 * np.cos(ang), 15 * np.sin(ang)], 1).astype(np.float32)
+    west = ring + np.float32([-20, 0])
+    a = ex.map.add_place((0, 0, 0), footprint=ring, seen_ring=seen_ring((0, 0), ring, 30.0))
+    b = ex.map.add_place((-20, 0, 0), footprint=west, seen_ring=seen_ring((-20, 0), west, 30.0))
+    assert np.all(ex.map.place(a).seen_ring >= 149)  # 14.9-15 m in every 10 degree bin
     ex.map.place(a).candidates = [Candidate(0.0, 1.0), Candidate(math.pi, 1.0)]
     ex._prune(a)
     st = [c.status for c in ex.map.place(a).candidates]
-    # east: a 30 m disc 10 m east is 1/3 unseen -> kept; west: between two seen discs -> pruned
+    # east: a 15 m disc 5 m east is 1/3 unseen -> kept; west: between two seen discs -> pruned
     assert st == [Status.UNEXPLORED, Status.PRUNED]
     assert b != a
 

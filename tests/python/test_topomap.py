@@ -171,7 +171,9 @@ def test_quantized_descriptor_keeps_values_within_1p5_percent_and_its_distances(
     assert abs(descriptor_distance(qa, qb) - descriptor_distance(a, b)) < 0.03
 
 
-def test_pack_holds_the_map_in_exactly_nbytes():
+def test_pack_holds_the_map_in_exactly_nbytes(tmp_path):
+    from bubble_explore.topomap import SEEN_BINS, seen_ring
+
     m = TopoMap(tau_p=1.0)
     for k in range(4):
         cands = [Candidate(heading=0.1 * j, utility=float(j), free_range=3.0) for j in range(k + 1)]
@@ -180,6 +182,15 @@ def test_pack_holds_the_map_in_exactly_nbytes():
     for k in range(3):
         m.add_edge(k, k + 1, traversed=k != 1)
     m.place(0).candidates[0].status = Status.FAILED
+    ang = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    fp = np.stack([2.0 + 8 * np.cos(ang), 3 * np.sin(ang)], 1)  # an ellipse around (2, 0)
+    m.place(1).seen_ring = seen_ring((2.0, 0.0), fp, 5.0)
+    r = m.place(1).seen_ring
+    assert r.dtype == np.uint8 and r.shape == (SEEN_BINS,)
+    assert r[0] == 50 and r[9] < 31  # east clipped to 5 m, north 3 m (bin minimum)
+    m.save(tmp_path)
+    back, _ = TopoMap.load(tmp_path)
+    assert np.array_equal(back.place(1).seen_ring, r) and back.place(0).seen_ring is None
     packed = m.pack()
     assert sum(a.nbytes for a in packed.values()) == m.nbytes(footprints=False)
     assert packed["poses"].shape == (4, 3) and np.allclose(packed["poses"][:, 0], [0, 2, 4, 6])
