@@ -114,8 +114,8 @@ def main(out_dir) -> dict:
                 "core": lambda g=g, r=ranges, p=core_params: _core._find_directions(g, r, p, None),
                 "numpy": lambda b=bubble: D.find_numpy(b),
             },
-            rounds=15,
-            numbers={"find": 40, "find_all": 40, "core": 40, "numpy": 3},
+            rounds=40,
+            numbers={"find": 20, "find_all": 20, "core": 20, "numpy": 2},
         )
         cases[name] = {
             "shape": list(bubble.ranges.shape),
@@ -142,7 +142,7 @@ def main(out_dir) -> dict:
             "cpus": os.cpu_count(),
             "load_average_1min": [load_before, os.getloadavg()[0]],
         },
-        "timing": "best of 15 interleaved rounds per function, one thread, same process and data; "
+        "timing": "best of 40 interleaved rounds per function, one thread, same process and data; "
         "the machine is shared, so its load is recorded",
     }
     (out_dir / "directions.json").write_text(json.dumps(result, indent=2) + "\n")
