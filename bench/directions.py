@@ -74,21 +74,16 @@ def _same(a, b) -> bool:
     if not np.allclose(a.tau1, b.tau1, rtol=1e-12, equal_nan=True):
         return False
 
-    def key(ds, full=True):
-        if not full:  # see below
-            return [(d.pan_index, d.extension_cells, d.status) for d in ds]
+    def key(ds):
         return [
             (d.pan_index, d.tilt_index, d.extension_cells, d.status, round(d.utility, 9))
             for d in ds
         ]
 
-    # Removed (narrow) components are compared without tilt_index and utility: when a mean tilt
-    # lies exactly halfway between two parallels, the core rounds half away from zero (lround)
-    # and the reference half to even (Python round), which picks the other parallel's range.
     return (
         key(a.directions) == key(b.directions)
         and key(a.inaccessible) == key(b.inaccessible)
-        and key(a.narrow, full=False) == key(b.narrow, full=False)
+        and key(a.narrow) == key(b.narrow)
     )
 
 

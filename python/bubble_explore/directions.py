@@ -442,7 +442,8 @@ def find_numpy(
         if nt == 1:
             ti = 0
         else:
-            ti = int(np.clip(round((tilt - g.tilt_min) / g.tilt_step), 0, nt - 1))
+            # half away from zero, as the core's std::lround (x >= 0 here)
+            ti = int(np.clip(math.floor((tilt - g.tilt_min) / g.tilt_step + 0.5), 0, nt - 1))
         ext = int((jj == row).sum())
         rs = r[ti, pan_index]
         if np.isnan(rs):
