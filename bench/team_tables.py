@@ -53,9 +53,9 @@ def main(out_dir="bench/results", data=None):
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         ds = p2at.P2atMet(Path(data) if data else Path(tmp))
-        rows = p2at.table_4_1(ds, strategies=("thesis", "thesis-prune", "coverage"))
-        curves = p2at.figure_4_5(ds, strategies=("thesis", "thesis-prune", "coverage"))
-        tg = {s: p2at.targets(ds, s) for s in ("thesis", "coverage")}
+        rows = p2at.table_4_1(ds, strategies=("thesis", "coverage"))
+        curves = p2at.figure_4_5(ds, strategies=("thesis", "coverage"))  # the same runs
+        tg = {"coverage": p2at.targets(ds, "coverage")}
     secs = time.perf_counter() - t0
     res = {"table_4_1": rows, "figure_4_5": curves, "targets": tg, "wall_s": round(secs, 1)}
     (out_dir / "team_tables.json").write_text(json.dumps(res, indent=1))

@@ -58,6 +58,7 @@ class P2atMet:
         self.world.free_area = free_area(self.truth)
         self.config = p2at_config()
         self.seed = int(seed)
+        self._memo: dict = {}
 
     def start(self, thesis_xy) -> tuple:
         """A Table 3.1-frame start in our frame, moved to the nearest free ground if needed."""
@@ -69,12 +70,18 @@ class P2atMet:
         return (float(x), float(y), 0.0)
 
     def run(self, thesis_starts, strategy="coverage", faults=None, coverage_radius=None):
+        """A team run from Table 3.1-frame starts (remembered: runs are deterministic)."""
         from bubble_explore.team.real import explore
 
         starts = [self.start(s) for s in thesis_starts]
         r = ground_reach(self.config) if coverage_radius is None else coverage_radius
-        return explore(self.world, starts, seed=self.seed, config=self.config,
-                       strategy=strategy, faults=faults, coverage_radius=r)  # fmt: skip
+        key = (tuple(starts), str(strategy), repr(faults), r)
+        if key not in self._memo:
+            self._memo[key] = explore(
+                self.world, starts, seed=self.seed, config=self.config, strategy=strategy,
+                faults=faults, coverage_radius=r,
+            )  # fmt: skip
+        return self._memo[key]
 
 
 def best_single(metrics: list) -> dict:

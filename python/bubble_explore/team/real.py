@@ -52,6 +52,11 @@ class ExplorerRobot:
         if start.size == 2:
             start = np.append(start, 0.0)
         self.backend = make_backend(world, start, config, self.seed)
+        import inspect
+
+        extra = {"reach_limit": getattr(self.backend, "reach_limit", None)}
+        if "bounds" in inspect.signature(Explorer).parameters:  # as the single-robot explore()
+            extra["bounds"] = getattr(world, "bounds", None)
         corrector = None
         if config.explorer.pose_correction == "align":
             try:
@@ -65,7 +70,9 @@ class ExplorerRobot:
             corrector=corrector,
             utility=self._utility,
             robot_id=self.id,
+            **extra,
         )
+        self._scorer = None
         self._scores: dict = {}
         self._motion = None
         self.est = start[:2].copy()
@@ -127,8 +134,6 @@ class ExplorerRobot:
         return node
 
     def _score_stack(self, scorer):
-        from bubble_explore.topomap import Status
-
         ex = self.config.explorer
         self._scores = {}
         nodes = list(dict.fromkeys([self.ex.current] + list(self.ex.stack)))
@@ -145,19 +150,49 @@ class ExplorerRobot:
             targets = origin + d[:, None] * np.column_stack([np.cos(h), np.sin(h)])
             base = np.array([max(c.utility, 1e-12) for c in cands])
             s = np.asarray(scorer(origin, targets, base), dtype=float)
-            for c, v in zip(cands, s):
+            for k, c, v in zip(ks, cands, s):
                 if not np.isfinite(v):
-                    c.status = Status.PRUNED  # ruled out by the team (covered by others)
+                    self.ex.prune_candidate(i, k)  # ruled out by the team (covered by others)
                 else:
                     self._scores[(i, id(c))] = float(v)
 
-    def decide(self, scorer):
-        from bubble_explore.topomap import wrap_angle
+    def open_targets(self, limit: int = 12) -> list:
+        """Planned places of the unexplored candidates on its depth-first stack (nearest
+        first): what a teammate takes over when this robot falls silent."""
+        ex = self.config.explorer
+        out = []
+        for i in dict.fromkeys([self.ex.current] + list(reversed(self.ex.stack))):
+            if i is None:
+                continue
+            for k in self.ex.map.place(i).unexplored():
+                out.append(np.asarray(self.ex.map.predicted_target(i, k, ex.step_m, ex.margin_m)))
+        out.sort(key=lambda t: float(np.hypot(*(t[:2] - self.est))))
+        return [t[:2].copy() for t in out[:limit]]
 
+    def knows_place(self, xy) -> bool:
+        """Whether one of its places lies within tau_p of ``xy`` (team frame)."""
+        tau = self.config.tau_p()
+        xy = np.asarray(xy, dtype=float)[:2]
+        return any(float(np.hypot(*(np.asarray(p.pose[:2]) - xy))) < tau
+                   for p in self.ex.map.places())  # fmt: skip
+
+    def goto(self, goal):
+        """Hand-over: drive to ``goal`` (the explorer's goto action) and explore from there."""
+        self.ex.goto(np.asarray(goal, dtype=float)[:2])
+        self.finished = False
+        return self.decide(self._scorer)
+
+    def decide(self, scorer):
         if self.finished:
             return None
-        self._score_stack(scorer)
-        act = self.ex.decide()
+        if scorer is not None:
+            self._scorer = scorer
+            self._score_stack(scorer)
+        return self._act(self.ex.decide())
+
+    def _act(self, act):
+        from bubble_explore.topomap import wrap_angle
+
         if act is None:
             self.finished = True
             return None
@@ -167,7 +202,7 @@ class ExplorerRobot:
         dist = float(motion.odometry[1])
         self.distance += dist
         target = self.est + act.distance * np.array([math.cos(act.heading), math.sin(act.heading)])
-        kind = "explore" if act.kind == "explore" else "back"
+        kind = {"explore": "explore", "goto": "handover"}.get(act.kind, "back")
         return Move(
             kind,
             act.from_node,

@@ -186,7 +186,9 @@ def simulate(
         order += 1
 
     for i in range(len(recs)):
-        push(params.scan_time, "ready", i)  # the first scan
+        # the first scans end 2 message delays apart, robot by robot (robots started at once
+        # are not synchronised to the instant), so each first decision hears the claims before it
+        push(params.scan_time + 2.0 * faults.base_delay * i, "ready", i)
     for r, t in faults.deaths.items():
         push(float(t), "death", int(r))
 
