@@ -57,6 +57,7 @@ __all__ = [
     "polar_heights",
     "polar_reconstruct",
     "denoise_ranges",
+    "denoise_window",
 ]
 
 UNKNOWN, FLAT, RAMP, INCLINE = 0, 1, 2, 3
@@ -961,13 +962,25 @@ def polar_reconstruct(heights, knots, d_query) -> np.ndarray:
     return out
 
 
+def denoise_window(grid, *, tilt_span: float = math.radians(2.5), cells: int = 63):
+    """(tilt_half, pan_half) of :func:`denoise_ranges`' neighbourhood on ``grid``: at least 3
+    tilts either side and enough to span ``tilt_span`` rad of tilt, then as many pans as keep
+    the window near ``cells`` cells (at least 1 either side). A 1 deg or coarser tilt step gives
+    (3, 4); 0.5 deg gives (5, 2)."""
+    n_pan, tmin, tmax, n_tilt = _grid_tuple(grid)
+    step = (tmax - tmin) / (n_tilt - 1) if n_tilt > 1 else math.inf
+    tilt_half = max(3, int(round(tilt_span / step))) if math.isfinite(step) else 3
+    pan_half = max(1, int(round((cells / (2 * tilt_half + 1) - 1) / 2)))
+    return tilt_half, pan_half
+
+
 def denoise_ranges(
     bubble,
     *,
     grid=None,
     range_noise: float = 0.01,
-    tilt_half: int = 3,
-    pan_half: int = 4,
+    tilt_half: int | None = None,
+    pan_half: int | None = None,
     radius: float = 0.3,
     passes: int = 2,
 ) -> np.ndarray:
@@ -979,10 +992,19 @@ def denoise_ranges(
     whose points lie within ``radius`` m of the cell's point; the fit's value at the cell's own
     direction replaces it. Later passes drop neighbours more than 3 ``range_noise`` from the
     previous fit (edges of walls and rocks). Exact on planar terrain; NaN and +inf cells are
-    left as they are and never used."""
+    left as they are and never used.
+
+    The neighbourhood follows the grid (:func:`denoise_window`): by default it spans at least
+    2.5 deg of tilt and holds about 63 cells, so a fine tilt step gets more tilts and fewer pans
+    (rays fanning out along the ground, where the profile is read, rather than across it)."""
     ranges, grid, g = _bubble_parts(bubble, grid)
     if not range_noise >= 0.0:
         raise ValueError(f"range_noise must be >= 0 m, got {range_noise}")
+    auto_tilt, auto_pan = denoise_window(grid)
+    tilt_half = auto_tilt if tilt_half is None else int(tilt_half)
+    pan_half = auto_pan if pan_half is None else int(pan_half)
+    if tilt_half < 0 or pan_half < 0:
+        raise ValueError(f"tilt_half and pan_half must be >= 0, got {tilt_half}, {pan_half}")
     n_pan, n_tilt = g[0], g[3]
     u = _level_dirs(g, 0.0, 0.0)  # sensor frame, (n_tilt, n_pan, 3)
     ok = np.isfinite(ranges) & (ranges > 0.0)

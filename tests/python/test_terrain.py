@@ -272,3 +272,16 @@ def test_denoise_ranges_is_exact_on_planes_and_reduces_noise():
     assert np.mean(np.abs(dn - clean)) < 0.4 * np.mean(np.abs(noisy - clean))
     noisy[:, 5] = np.nan
     assert np.all(np.isnan(T.denoise_ranges(noisy, grid=grid)[:, 5]))
+    with pytest.raises(ValueError, match="tilt_half"):
+        T.denoise_ranges(noisy, grid=grid, tilt_half=-1)
+
+
+def test_denoise_window_follows_the_tilt_step():
+    # At least 2.5 deg of tilt and about 63 cells: finer tilt steps get more tilts, fewer pans.
+    for step, want in ((0.25, (10, 1)), (0.5, (5, 2)), (1.0, (3, 4)), (2.0, (3, 4))):
+        n_tilt = int(round(27 / step)) + 1
+        grid = BubbleGrid(1000, -30 * DEG, -3 * DEG, n_tilt)
+        assert T.denoise_window(grid) == want
+        th, ph = T.denoise_window(grid)
+        assert th * step * DEG >= 2.5 * DEG - 1e-12 or th == 3
+        assert abs((2 * th + 1) * (2 * ph + 1) - 63) <= (2 * th + 1) * 1.5

@@ -120,3 +120,31 @@ def test_unlevelled_bubble_costs_accuracy_on_a_tilted_robot():
             errs[lev].append(T.elevation_error(em.dz_measured, truth)["abs_mean"])
     assert np.mean(errs[True]) < 0.01
     assert np.mean(errs[False]) > 3 * np.mean(errs[True])
+
+
+def test_denoising_reduces_the_height_error_against_the_simulator_truth():
+    world = sim.dome(seed=0)
+    grid = BubbleGrid(360, -30 * DEG, -3 * DEG, 55)  # 1 deg pans, 0.5 deg tilts
+    pose = (3.0, -2.0, 0.4)
+    exact = sim.Laser3D(grid, max_range=40.0, mast_height=0.8)
+    noisy = sim.Laser3D(grid, max_range=40.0, noise_std=0.01, seed=5, mast_height=0.8)
+    t = exact.world_from_sensor(world, pose)
+    pitch, roll = _attitude(t)
+    h = exact.mast_height * t[2, 2]
+    r_true, r = exact.scan_ranges(world, pose), noisy.scan_ranges(world, pose)
+
+    def heights(ranges):
+        sm = T.slope_map(ranges, h, grid=grid, pitch=pitch, roll=roll)
+        return T.elevation_map(ranges, sm, grid=grid).dz_measured
+
+    truth = heights(r_true)  # the noise-free rays' exact ground hits
+    ground = _ground_cells(world, exact, pose) & np.isfinite(truth) & np.isfinite(r)
+    assert ground.mean() > 0.8
+
+    def error(ranges):
+        return float(np.mean(np.abs(heights(ranges) - truth)[ground]))
+
+    e_raw = error(r)
+    e_dn = error(T.denoise_ranges(r, grid=grid, range_noise=0.01))
+    assert e_raw > 1e-3  # 1 cm range noise moves the heights by millimetres
+    assert e_dn < 0.55 * e_raw
