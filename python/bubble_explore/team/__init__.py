@@ -8,7 +8,9 @@
 - ``explore_team``: the planar stand-in robots (``robot``, ``field``): fast, for the chapter 4
   experiments (``experiments``) and the benchmark;
 - ``explore``: the single-robot ``Explorer`` on the full simulator, one per robot, in the same
-  event-driven team run (``real``); ``bubble_explore.explore(..., robots=N)`` is meant to call it.
+  event-driven team run (``real``); ``bubble_explore.explore(..., robots=N)`` calls it;
+- ``p2at``: Table 4.1, Figure 4.5 and the targets on the real explorer, p2at_met-like set
+  (nearest scan): what ``reproduce table-4.1 | figure-4.5`` run by default.
 """
 
 from bubble_explore.team.api import TeamResult, explore_team, resolve_world
