@@ -24,11 +24,12 @@ import os
 import platform
 import subprocess
 import sys
-import time
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
+
+from bench.common import best_of
 
 DEG = math.pi / 180
 N_POINTS = 56_000
@@ -91,16 +92,6 @@ def numpy_reference(points: np.ndarray, grid, max_range: float) -> np.ndarray:
     out = np.full(grid.n_pan * grid.n_tilt, np.nan)
     out[cell[first]] = np.sqrt(r2[first])
     return out.reshape(grid.shape)
-
-
-def _best_of(fn, repeat: int, number: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
 
 
 _MEMORY_PROBE = r"""
@@ -172,8 +163,8 @@ def main(out_dir) -> dict:
 
     # Fastest of many single calls for each method (the machine is shared; the minimum is the
     # least disturbed run).
-    t_ours = _best_of(lambda: Bubble.from_points(pts, grid, MAX_RANGE), repeat=200, number=1)
-    t_numpy = _best_of(lambda: numpy_reference(pts, grid, MAX_RANGE), repeat=60, number=1)
+    t_ours = best_of(lambda: Bubble.from_points(pts, grid, MAX_RANGE), repeat=200, number=1)
+    t_numpy = best_of(lambda: numpy_reference(pts, grid, MAX_RANGE), repeat=60, number=1)
     pcl_times, _ = _core._pcl_range_image_spherical(pts, grid._g, 60)
     t_pcl = float(np.min(pcl_times))
 

@@ -10,22 +10,13 @@ import math
 import os
 import platform
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from bench.common import best_of
+
 DEG = math.pi / 180
-
-
-def _best_of(fn, repeat: int, number: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
 
 
 def _interleaved(fns: dict, rounds: int, numbers: dict) -> dict:
@@ -34,7 +25,7 @@ def _interleaved(fns: dict, rounds: int, numbers: dict) -> dict:
     best = dict.fromkeys(fns, math.inf)
     for _ in range(rounds):
         for name, fn in fns.items():
-            best[name] = min(best[name], _best_of(fn, 1, numbers[name]))
+            best[name] = min(best[name], best_of(fn, 1, numbers[name]))
     return best
 
 

@@ -13,23 +13,14 @@ import json
 import math
 import platform
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from bench.common import best_of
+
 DEG = math.pi / 180
 REAL_SCAN_TIME_S = 56 * 0.1
-
-
-def _best_of(fn, repeat: int, number: int = 1) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
 
 
 def _rays(world, laser, poses):
@@ -76,8 +67,8 @@ def main(out_dir) -> dict:
         return [caster.cast(o, d, max_range, threads) for o, d in per_bubble]
 
     ours()
-    t_ours = _best_of(ours, 5)
-    t_ours_mt = _best_of(lambda: ours(0), 5)
+    t_ours = best_of(ours, 5)
+    t_ours_mt = best_of(lambda: ours(0), 5)
     r_ours = np.concatenate(ours())
 
     # trimesh + embreex: the same mesh, the same rays, first hit only.
@@ -96,7 +87,7 @@ def main(out_dir) -> dict:
         return out
 
     peer()
-    t_peer = _best_of(peer, 5)
+    t_peer = best_of(peer, 5)
     r_peer = np.concatenate(peer())
 
     # embreex alone (its distance output), to show what the wrapper costs.
@@ -114,7 +105,7 @@ def main(out_dir) -> dict:
         return out
 
     raw()
-    t_raw = _best_of(raw, 5)
+    t_raw = best_of(raw, 5)
     r_raw = np.concatenate(raw())
 
     both = np.isfinite(r_ours) & np.isfinite(r_peer)
@@ -125,7 +116,7 @@ def main(out_dir) -> dict:
 
     # One simulated place: scan (terrain pose, ray cast, noise) -> Bubble.
     noisy = sim.Laser3D(grid, max_range=max_range, noise_std=0.01, dropout=0.01, seed=1)
-    place = _best_of(lambda: [noisy.scan(world, p) for p in poses], 5) / len(poses)
+    place = best_of(lambda: [noisy.scan(world, p) for p in poses], 5) / len(poses)
 
     rays_ours = n_rays / t_ours
     rays_peer = n_rays / t_peer

@@ -9,22 +9,13 @@ import math
 import os
 import platform
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from bench.common import best_of
+
 DEG = math.pi / 180
-
-
-def _best_of(fn, repeat: int, number: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
 
 
 def _bubbles():
@@ -69,9 +60,9 @@ def main(out_dir) -> dict:
         same_kind = bool(np.array_equal(sa.kind, sb.kind))
         d_theta = float(np.nanmax(np.abs(sa.theta - sb.theta)))
         d_dz = float(np.nanmax(np.abs(ea.dz - eb.dz)))
-        t_cpp = _best_of(cpp, 30, 5)
-        t_mt = _best_of(lambda: cpp(n_threads=n_cores), 30, 5)
-        t_ref = _best_of(ref, 15, 1)
+        t_cpp = best_of(cpp, 30, 5)
+        t_mt = best_of(lambda: cpp(n_threads=n_cores), 30, 5)
+        t_ref = best_of(ref, 15, 1)
         cases[name] = dict(
             shape=list(b.ranges.shape),
             cpp_ms=1e3 * t_cpp,
