@@ -31,11 +31,13 @@ def _main(
 
 
 # Command modules: importing one registers its commands.
-from bubble_explore.cli import demo  # noqa: E402,F401
-from bubble_explore.cli import emulate  # noqa: E402,F401
-from bubble_explore.cli import terrain  # noqa: E402,F401
-from bubble_explore.cli import team  # noqa: E402,F401
-from bubble_explore.cli import sim  # noqa: E402,F401
-from bubble_explore.cli import explore  # noqa: E402,F401
-from bubble_explore.cli import replay  # noqa: E402,F401
-from bubble_explore.cli import directions  # noqa: E402,F401
+from bubble_explore.cli import (
+    demo,  # noqa: E402,F401
+    directions,  # noqa: E402,F401
+    emulate,  # noqa: E402,F401
+    explore,  # noqa: E402,F401
+    replay,  # noqa: E402,F401
+    sim,  # noqa: E402,F401
+    team,  # noqa: E402,F401
+    terrain,  # noqa: E402,F401
+)
