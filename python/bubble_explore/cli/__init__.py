@@ -31,13 +31,13 @@ def _main(
 
 
 # Command modules: importing one registers its commands.
-from bubble_explore.cli import (
-    demo,  # noqa: E402,F401
-    directions,  # noqa: E402,F401
-    emulate,  # noqa: E402,F401
-    explore,  # noqa: E402,F401
-    replay,  # noqa: E402,F401
-    sim,  # noqa: E402,F401
-    team,  # noqa: E402,F401
-    terrain,  # noqa: E402,F401
+from bubble_explore.cli import (  # noqa: E402,F401
+    demo,
+    directions,
+    emulate,
+    explore,
+    replay,
+    sim,
+    team,
+    terrain,
 )
