@@ -70,9 +70,16 @@ class P2atMet:
         return (float(x), float(y), 0.0)
 
     def run(self, thesis_starts, strategy="coverage", faults=None, coverage_radius=None):
-        """A team run from Table 3.1-frame starts (remembered: runs are deterministic)."""
+        """A team run from Table 3.1-frame starts (remembered: runs are deterministic).
+
+        With ``coverage`` (ours) idle robots also take busy teammates' open targets
+        (``Faults.share``); the thesis' strategies run without it."""
+        from dataclasses import replace
+
         from bubble_explore.team.real import explore
 
+        if strategy == "coverage":
+            faults = replace(faults or Faults(), share=True)
         starts = [self.start(s) for s in thesis_starts]
         r = ground_reach(self.config) if coverage_radius is None else coverage_radius
         key = (tuple(starts), str(strategy), repr(faults), r)

@@ -44,6 +44,7 @@ class Faults:
     silence: float = 300.0
     piggyback: int = 3
     handover: bool = True
+    share: bool = False
 
     def __post_init__(self):
         if not 0.0 <= self.loss < 1.0:
@@ -88,8 +89,11 @@ class TeamRun:
     events: int
 
 
-def _orphan_goal(rec, recs, now, silence, min_novelty: float = 0.2):
-    """The nearest unexplored target a silent robot left, not covered, claimed or tried yet."""
+def _orphan_goal(rec, recs, now, silence, min_novelty: float = 0.2, share: bool = False):
+    """The nearest unexplored target a silent robot left, not covered, claimed or tried yet.
+
+    ``share``: an idle robot also takes a busy teammate's open target that lies more than two
+    coverage radii from where that teammate is (or said it goes)."""
     kn = rec.knowledge
     robot = rec.robot
     best, best_d = None, np.inf
@@ -97,10 +101,16 @@ def _orphan_goal(rec, recs, now, silence, min_novelty: float = 0.2):
     for j, targets in kn.open_targets.items():
         if j == robot.id or kn.done.get(j, False) or not targets:
             continue
-        if now - kn.heard_at.get(j, 0.0) <= silence:
+        alive = now - kn.heard_at.get(j, 0.0) <= silence
+        if alive and not share:
             continue  # still alive: its work
+        anchors = [kn.current[j]] if j in kn.current else []
+        if j in kn.claims:
+            anchors.append(kn.claims[j][0])
         for t in targets:
             t = np.asarray(t, dtype=float)
+            if alive and any(np.hypot(*(t - a)) < 2.0 * kn.coverage_radius for a in anchors):
+                continue  # the teammate is about to go there itself
             if any(np.hypot(*(t - a)) < 1.0 for a in rec.attempted):
                 continue
             disk = t + kn.coverage_radius * _DISK
@@ -161,6 +171,7 @@ def simulate(
             faults.silence,
             faults.piggyback,
             faults.handover,
+            faults.share,
         )
     ss = np.random.default_rng(seed).bit_generator.seed_seq
     child = ss.spawn(len(starts) + 1)
@@ -244,7 +255,7 @@ def simulate(
             kn.forget_silent(now, faults.silence)
             move = None
         if move is None and faults.handover and hasattr(robot, "goto"):
-            goal = _orphan_goal(rec, recs, now, faults.silence)
+            goal = _orphan_goal(rec, recs, now, faults.silence, share=faults.share)
             if goal is not None:
                 rec.attempted.append(goal)
                 move = robot.goto(goal)
