@@ -161,7 +161,8 @@ EXPLORER_NOTE = (
     "into our frame as reproduce table-3.1 does; near sets: robots 3 m apart around one start "
     "(3 sets), far: distinct Table 3.1 starts (3 sets); one seed (nearest scan is deterministic). "
     "Time and coverage ratios are against one robot alone from the set's start where it covers "
-    "most (some starts map 2-3 places alone). "
+    "most (some starts map 2-3 places alone). 'coverage' (ours) runs with work sharing: an idle "
+    "robot takes a busy teammate's open target (hand-over also of a dead robot's). "
     "Overlap: sum of individual true coverages over the union, minus one."
 )
 
