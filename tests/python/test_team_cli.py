@@ -20,8 +20,15 @@ def test_team_command_writes_metrics_and_figures(tmp_path):
 
 
 def test_team_command_rejects_a_start_inside_an_obstacle(tmp_path):
-    res = CliRunner().invoke(
-        app, ["team", "--world", "webots_outdoor", "--start", "-8,8", "--out", str(tmp_path)]
-    )
-    assert res.exit_code == 2
-    assert "not free ground" in res.output
+    # the stand-in field and the simulator each check the start against their own obstacles
+    for engine, start, message in (
+        ("standin", "-8,8", "not free ground"),
+        ("sim", "0,-2.5", "inside an obstacle"),
+    ):
+        res = CliRunner().invoke(
+            app,
+            ["team", "--engine", engine, "--world", "webots_outdoor", "--start", start, "--out",
+             str(tmp_path)],
+        )  # fmt: skip
+        assert res.exit_code == 2, (engine, res.output)
+        assert message in res.output, (engine, res.output)

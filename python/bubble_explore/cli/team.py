@@ -45,7 +45,8 @@ def team_cmd(
     die: list[str] = typer.Option(None, help="ROBOT@SECONDS or ROBOT@30%"),  # noqa: B008
     out: Path = typer.Option(Path("team_out"), help="folder for metrics.json and figures"),  # noqa: B008
     engine: str = typer.Option(
-        "standin", help="standin: the planar stand-in robots; sim: Explorer on the simulator"
+        "sim",
+        help="sim: the explorer on the full simulator; standin: the fast planar stand-in robots",
     ),
 ):
     """Run a multi-robot exploration and write metrics.json, paths.png and coverage.png."""
