@@ -426,3 +426,53 @@ def reproduce_table_3_1(
     text = table_3_1_markdown(rows)
     (out / "table_3_1.md").write_text(text)
     typer.echo(text)
+
+
+def _indoor_figure(out: Path, mode: str, seed: int, start: str | None, label: str) -> dict:
+    """One office exploration in ``mode``; writes paths.png, graph.png, visits.md (the node of
+    every base in visit order, as the thesis' node numbering) and metrics.json."""
+    from bubble_explore.explorer import explore, resolve_world
+
+    cfg = _config(None, sensor__mode=mode)
+    w = resolve_world("office", cfg, seed)
+    st = parse_start(start) if start else tuple(w.starts[0])
+    out.mkdir(parents=True, exist_ok=True)
+    res = explore(w, starts=[st], seed=seed, config=cfg, out=out / "map")
+    log = res.runs[0].explorer.log
+    lines = ["| base | node | move kind | true x, y (m) |", "|---|---|---|---|"]
+    for i, e in enumerate(log):
+        x, y = e["true_pose"][:2] if e.get("true_pose") is not None else e["pose"][:2]
+        lines.append(f"| {i} | {e['node'] + 1} | {e['kind']} | {x:.2f}, {y:.2f} |")
+    (out / "visits.md").write_text(f"# {label}: bases in visit order\n\n" + "\n".join(lines) + "\n")
+    m = dict(res.metrics, world="office", mode=mode, start=list(st), seed=seed)
+    (out / "metrics.json").write_text(json.dumps(_jsonable(m), indent=1))
+    save_figures(out, res, w, f"{label}: office, {mode}, from {st[:2]}")
+    typer.echo(
+        f"{label}: {m['places']} places, {m['visits']} bases, path {m['path_length_m']:.0f} m, "
+        f"true coverage {m['true_coverage_m2']:.0f} m2 ({100 * m['covered_fraction']:.0f} %); "
+        f"wrote {out}/paths.png, graph.png, visits.md, metrics.json"
+    )
+    return m
+
+
+@reproduce_app.command("figure-3.3")
+def reproduce_figure_3_3(
+    out: Path = typer.Option(Path("figure_3_3_out")),  # noqa: B008
+    seed: int = typer.Option(0),
+    start: str = typer.Option(None, help="x,y[,alpha] (default: the office's first start)"),
+):
+    """Thesis Figure 3.3: the indoor scenario with the 3D laser on slippery ground (10 % slip,
+    Gaussian encoder noise): local then global (depth-first) exploration, back-tracking to the
+    last node with an unexplored direction, back at the start at the end."""
+    _indoor_figure(out, "laser3d", seed, start, "Figure 3.3")
+
+
+@reproduce_app.command("figure-3.8")
+def reproduce_figure_3_8(
+    out: Path = typer.Option(Path("figure_3_8_out")),  # noqa: B008
+    seed: int = typer.Option(0),
+    start: str = typer.Option(None, help="x,y[,alpha] (default: the office's first start)"),
+):
+    """Thesis Figure 3.8: the Jaguar's office floor with its 2D Hokuyo (240 deg, turned 180 deg
+    at every base for an all-round f2 = 0 bubble)."""
+    _indoor_figure(out, "hokuyo", seed, start, "Figure 3.8")
