@@ -61,6 +61,21 @@ def team_cmd(
         if robots < 1:
             raise typer.BadParameter("--robots must be >= 1")
         starts = pool[:robots] if robots <= len(pool) else spread_starts(world, robots)
+        if engine == "sim" and world == "planetary" and robots <= len(pool):
+            # the thesis' starts are in the p2at_met frame; the simulator's planetary world is
+            # centred on the origin (the shift reproduce table-3.1 uses)
+            # and moves a start off any rock it lands on, as the team's p2at runs do
+            from bubble_explore.cli.explore import THESIS_OFFSET
+            from bubble_explore.sim import worlds
+
+            truth = worlds.planetary(seed)
+            shifted = []
+            for x, y, *rest in starts:
+                x, y = x + THESIS_OFFSET[0], y + THESIS_OFFSET[1]
+                if not truth.is_free(x, y, radius=0.5):
+                    x, y, _ = truth.nearest_free((x, y))
+                shifted.append((float(x), float(y), *rest))
+            starts = shifted
     if engine not in ("standin", "sim"):
         raise typer.BadParameter("--engine must be standin or sim")
     try:
