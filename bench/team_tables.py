@@ -15,10 +15,10 @@ from pathlib import Path
 
 
 def _md(rows, curves, tg, secs) -> str:
-    from bubble_explore.cli.team import EXPLORER_NOTE, UNITS_NOTE, _explorer_rows_md
+    from bubble_explore.cli.team import EXPLORER_NOTE, UNITS_NOTE, _table_md
 
     out = ["# Team tables on the real explorer (p2at_met-like set, nearest scan)", ""]
-    out += ["## Table 4.1", "", _explorer_rows_md(rows), ""]
+    out += ["## Table 4.1", "", _table_md(rows, spread=True), ""]
     out += ["## Figure 4.5: mission time (s) against team size", ""]
     out += ["| strategy | 1 | 2 | 3 | 4 | 4 / 1 | overlap at 4 |", "|---|---|---|---|---|---|---|"]
     for name, c in curves.items():

@@ -100,7 +100,8 @@ def team_cmd(
     )
 
 
-def _table_md(rows):
+def _table_md(rows, spread: bool = False):
+    """Table 4.1 rows as markdown; ``spread`` adds the std of the ratios to single robots."""
     lines = [
         "| strategy | robots | moves/robot mean (std) | m/robot mean (std) | area/robot "
         "k m2 mean (std) | total k m2 | true coverage m2 | time vs single | coverage vs "
@@ -108,14 +109,17 @@ def _table_md(rows):
         "|---" * 13 + "|",
     ]
     for r in rows:
-        th = r["thesis"]
+        th, tv, cv = r["thesis"], r["time_vs_single"], r["coverage_vs_single"]
+        if spread:
+            ratios = f"{tv['mean']:.2f} ({tv['std']:.2f}) | {cv['mean']:.2f} ({cv['std']:.2f})"
+        else:
+            ratios = f"{tv['mean']:.2f} | {cv['mean']:.3f}"
         lines.append(
             f"| {r['strategy']} | {r['robots']} | {r['moves_per_robot']['mean']:.2f} "
             f"({r['moves_per_robot']['std']:.2f}) | {r['distance_per_robot_m']['mean']:.0f} "
             f"({r['distance_per_robot_m']['std']:.0f}) | {r['area_per_robot_km2']['mean']:.2f} "
             f"({r['area_per_robot_km2']['std']:.2f}) | {r['total_area_km2']:.2f} | "
-            f"{r['true_coverage_m2']:.0f} | {r['time_vs_single']['mean']:.2f} | "
-            f"{r['coverage_vs_single']['mean']:.3f} | {r['overlap']['mean']:.2f} | "
+            f"{r['true_coverage_m2']:.0f} | {ratios} | {r['overlap']['mean']:.2f} | "
             f"{th['distance_per_robot']['mean']} ({th['distance_per_robot']['std']}) | "
             f"{th['area_per_robot_km2']['mean']} ({th['area_per_robot_km2']['std']}) | "
             f"{th['total_area_km2']} |"
@@ -145,30 +149,6 @@ DATA_HELP = "folder of the p2at_met-like set (generated there if missing)"
 def _check_engine(engine: str):
     if engine not in ("explorer", "standin"):
         raise typer.BadParameter("--engine must be explorer or standin")
-
-
-def _explorer_rows_md(rows):
-    lines = [
-        "| strategy | robots | moves/robot mean (std) | m/robot mean (std) | area/robot "
-        "k m2 mean (std) | total k m2 | true coverage m2 | time vs single | coverage vs "
-        "single | overlap | thesis dist/robot | thesis area/robot | thesis total |",
-        "|---" * 13 + "|",
-    ]
-    for r in rows:
-        th = r["thesis"]
-        lines.append(
-            f"| {r['strategy']} | {r['robots']} | {r['moves_per_robot']['mean']:.2f} "
-            f"({r['moves_per_robot']['std']:.2f}) | {r['distance_per_robot_m']['mean']:.0f} "
-            f"({r['distance_per_robot_m']['std']:.0f}) | {r['area_per_robot_km2']['mean']:.2f} "
-            f"({r['area_per_robot_km2']['std']:.2f}) | {r['total_area_km2']:.2f} | "
-            f"{r['true_coverage_m2']:.0f} | {r['time_vs_single']['mean']:.2f} "
-            f"({r['time_vs_single']['std']:.2f}) | {r['coverage_vs_single']['mean']:.2f} "
-            f"({r['coverage_vs_single']['std']:.2f}) | {r['overlap']['mean']:.2f} | "
-            f"{th['distance_per_robot']['mean']} ({th['distance_per_robot']['std']}) | "
-            f"{th['area_per_robot_km2']['mean']} ({th['area_per_robot_km2']['std']}) | "
-            f"{th['total_area_km2']} |"
-        )
-    return "\n".join(lines)
 
 
 EXPLORER_NOTE = (
@@ -204,7 +184,7 @@ def table_4_1_cmd(
         ds = p2at.P2atMet(data, progress=True)
         rows = p2at.table_4_1(ds, strategies=strats, examples=examples)
         title = "# Table 4.1 (Explorer, p2at_met-like set, nearest scan)"
-        md = title + "\n\n" + _explorer_rows_md(rows) + "\n\n" + EXPLORER_NOTE
+        md = title + "\n\n" + _table_md(rows, spread=True) + "\n\n" + EXPLORER_NOTE
     else:
         from bubble_explore.team.experiments import table_4_1
 
