@@ -321,7 +321,29 @@ class _DelayLine:
 # --- Jaguar board emulator ---------------------------------------------------------------------
 
 
-class JaguarEmulator:
+class _DeviceServer:
+    """A device emulator's background loop on its socket (``address``): ``start()`` runs it,
+    ``close()`` stops it (subclasses then close their sockets)."""
+
+    def _init_loop(self, target, name: str) -> None:
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=target, daemon=True, name=name)
+
+    @property
+    def port(self) -> int:
+        return self.address[1]
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def _stop_loop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+
+class JaguarEmulator(_DeviceServer):
     """UDP server emulating the V2 board: streams MOTOR_SENSOR and CUSTOM_SENSOR at ``rate`` Hz
     to the last sender while the host keeps talking (``host_timeout``), obeys PWMCTRLALL.
 
@@ -353,21 +375,10 @@ class JaguarEmulator:
         self.stream = jg.PacketStream()
         self.sent = 0
         self._delay = _DelayLine()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True, name="jaguar-emulator")
-
-    @property
-    def port(self) -> int:
-        return self.address[1]
-
-    def start(self):
-        self._thread.start()
-        return self
+        self._init_loop(self._run, "jaguar-emulator")
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+        self._stop_loop()
         self._delay.close()
         self.sock.close()
 
@@ -436,7 +447,7 @@ class JaguarEmulator:
 # --- ASCII (MMW) board emulator ------------------------------------------------------------------
 
 
-class MmwEmulator:
+class MmwEmulator(_DeviceServer):
     """TCP server emulating the later Jaguar 4x4 ASCII board: ``MMW !M <l> <r>`` (right inverted),
     ``MMW !EX`` e-stop, ``MMW !MG`` release (needed before driving), ``PING``; streams
     ``MM0 C=<left>:<right>`` encoder counts (32-bit, right inverted) and ``MM0 V=...`` at ``rate``.
@@ -462,21 +473,10 @@ class MmwEmulator:
         self.commands: deque = deque(maxlen=10000)
         self.estop = True
         self.pings = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._accept, daemon=True, name="mmw-emulator")
-
-    @property
-    def port(self) -> int:
-        return self.address[1]
-
-    def start(self):
-        self._thread.start()
-        return self
+        self._init_loop(self._accept, "mmw-emulator")
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+        self._stop_loop()
         self.server.close()
 
     def _accept(self) -> None:
@@ -549,7 +549,7 @@ class MmwEmulator:
 # --- Hokuyo emulator ---------------------------------------------------------------------------
 
 
-class HokuyoEmulator:
+class HokuyoEmulator(_DeviceServer):
     """TCP server emulating a URG-04LX speaking SCIP 2.0 (SCIP2.0, VV, PP, II, BM, QT, RS, TM,
     GD/GS polling, MD/MS streaming at the scan rate). Ranges come from the world at the robot's
     laser pose: in a ``bubble_explore.sim`` world from ``sim.Hokuyo`` (with its noise model when
@@ -585,22 +585,11 @@ class HokuyoEmulator:
         self.scans_sent = 0
         self.connections = 0
         self.last_scan_truth = None  # (laser pose, ranges_mm) of the last scan sent
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._accept, daemon=True, name="hokuyo-emulator")
+        self._init_loop(self._accept, "hokuyo-emulator")
         self._conns: list[socket.socket] = []
 
-    @property
-    def port(self) -> int:
-        return self.address[1]
-
-    def start(self):
-        self._thread.start()
-        return self
-
     def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+        self._stop_loop()
         for c in list(self._conns):
             try:
                 c.close()
