@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bubble_explore.hardware.address import device_address
+
 LF = b"\n"
 DATA_LINE = 64
 STATUS_OK = "00"
@@ -494,13 +496,9 @@ class HokuyoClient:
         backoff_max: float = 2.0,
         log=None,
     ):
-        if not host:
-            raise ValueError("host must be given (no default sensor address)")
-        if not isinstance(port, int) or not 0 < port < 65536:
-            raise ValueError(f"port must be 1..65535, got {port!r}")
+        self.addr = device_address(host, port, "sensor")
         if mode not in ("MD", "GD"):
             raise ValueError(f"mode must be 'MD' or 'GD', got {mode!r}")
-        self.addr = (host, port)
         self.mode = mode
         self.start_step, self.end_step, self.cluster = start, end, cluster
         self.scan_timeout = scan_timeout

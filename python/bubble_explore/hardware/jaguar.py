@@ -22,6 +22,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from bubble_explore.hardware.address import device_address
+
 STX = b"\x5e\x02"
 ETX = b"\x5e\x0d"
 HEADER_LEN = 6  # STX, DES, SN, TYPE, LEN
@@ -531,11 +533,7 @@ class JaguarClient:
         backoff_max: float = 1.0,
         log=None,
     ):
-        if not host:
-            raise ValueError("host must be given (no default robot address)")
-        if not isinstance(port, int) or not 0 < port < 65536:
-            raise ValueError(f"port must be 1..65535, got {port!r}")
-        self.addr = (host, port)
+        self.addr = device_address(host, port, "robot")
         self.params = params or JaguarParams()
         self.link_timeout = link_timeout
         self.backoff_min = backoff_min
@@ -682,11 +680,7 @@ class MmwClient:
         ping_period: float = 0.2,
         log=None,
     ):
-        if not host:
-            raise ValueError("host must be given (no default robot address)")
-        if not isinstance(port, int) or not 0 < port < 65536:
-            raise ValueError(f"port must be 1..65535, got {port!r}")
-        self.addr = (host, port)
+        self.addr = device_address(host, port, "robot")
         self.params = params or JaguarParams()
         self.link_timeout, self.ping_period = link_timeout, ping_period
         self.backoff_min, self.backoff_max = backoff_min, backoff_max
