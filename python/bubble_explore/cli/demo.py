@@ -1,10 +1,13 @@
 """`bubble-explore demo`: the main job on the built-in default world.
 
-1. A three-robot exploration of the default world (``webots_outdoor``, thesis Figure 4.2: an
+1. A single-robot exploration of the default world (``webots_outdoor``) with the 3D laser, pose
+   correction and the depth-first bubble space explorer (thesis chapter 3). Writes the true and
+   estimated paths, the topological map, ``metrics.json`` and the saved map (JSON + npz).
+2. A three-robot exploration of the default world (``webots_outdoor``, thesis Figure 4.2: an
    outdoor field with obstacles, embedded, no data needed) with the full simulator: each robot runs
    the single-robot explorer on its own bubbles, the team coordinates through position messages.
    Writes the paths and the merged team map, coverage over time and a metrics table.
-2. A bubble surface of a synthetic scene (a box room with a ramp, ranges from exact ray/plane
+3. A bubble surface of a synthetic scene (a box room with a ramp, ranges from exact ray/plane
    intersections), built from an unorganized cloud and drawn with its double Fourier
    reconstruction and a rotated copy. Writes the figure and the bubble (npz, PCD)."""
 
@@ -28,11 +31,37 @@ def demo(
 ):
     """Run the main job on the built-in default world and write its figures."""
     out.mkdir(parents=True, exist_ok=True)
-    code = _run_team_demo(out / "team", seed)
+    code = _run_single_demo(out / "single", seed)
+    code = code or _run_team_demo(out / "team", seed)
     raise typer.Exit(code=code or _run_demo(out, seed))
 
 
 DEFAULT_WORLD = "webots_outdoor"
+
+
+def _run_single_demo(out: Path, seed: int = 0) -> int:
+    import json
+
+    from bubble_explore.cli.explore import save_figures
+    from bubble_explore.config import ExploreConfig
+    from bubble_explore.explorer import explore, resolve_world
+    from bubble_explore.team.experiments import WEBOTS_STARTS
+
+    out.mkdir(parents=True, exist_ok=True)
+    start = WEBOTS_STARTS[0]
+    typer.echo(f"demo: single-robot exploration of {DEFAULT_WORLD} from {start[:2]} (seed {seed})")
+    world = resolve_world(DEFAULT_WORLD, ExploreConfig(), seed)
+    res = explore(world, starts=[start], seed=seed, out=out / "map")
+    m = {k: v for k, v in res.metrics.items() if isinstance(v, (int, float, str))}
+    (out / "metrics.json").write_text(json.dumps(m, indent=2))
+    save_figures(out, res, world, f"{DEFAULT_WORLD}: one robot from {start[:2]}")
+    typer.echo(
+        f"single robot: {m['places']} places, {m['path_length_m']:.0f} m driven, "
+        f"{100 * m['covered_fraction']:.1f} % of the traversable area seen "
+        f"({m['true_coverage_m2']:.0f} m2), map {m['map_bytes']} bytes"
+    )
+    typer.echo(f"wrote {out}/paths.png, graph.png, metrics.json, map/")
+    return 0
 
 
 def _run_team_demo(out: Path, seed: int = 0, robots: int = 3) -> int:
