@@ -96,6 +96,17 @@ class ExplorerConfig(_Strict):
         description="end at the mother node (thesis 3.2.2); False: stop where the robot is once "
         "no node with an unexplored direction is left (as a frontier explorer stops)",
     )
+    detour_tries: int = Field(
+        3,
+        ge=0,
+        description="a blocked back-track is retried this many times per edge, each time after "
+        "a detour (a move along the free direction nearest to the target's bearing); then the "
+        "edge is failed and the way home is planned over other known edges (0: fail at once)",
+    )
+    detour_m: float = Field(3.0, gt=0, description="longest detour move, m")
+    detour_clearance_m: float = Field(
+        0.08, ge=0, description="a detour keeps half the robot's width plus this from obstacles"
+    )
     pose_correction: Literal["none", "align"] = "align"
     max_moves: int = Field(400, ge=1)
     min_utility: float = Field(0.0, ge=0, description="candidates below are ignored")

@@ -110,6 +110,7 @@ class Action:
     target: int | None = None  # next node (backtrack)
     goal: int | None = None  # final node of the back-track
     point: tuple | None = None  # map-frame (x, y) target (goto)
+    detour: bool = False  # a short side move around what blocked a back-track to ``target``
 
 
 class Backend(Protocol):
@@ -272,6 +273,27 @@ def free_range(obs: Observation, pan: float, config: ExploreConfig, obstacles=No
     return float(fwd[sel].min())
 
 
+def free_ranges(obs: Observation, pans, config: ExploreConfig, obstacles=None) -> np.ndarray:
+    """:func:`free_range` for many pans at once (robot frame, rad): one value per pan."""
+    pans = np.asarray(pans, dtype=np.float64).reshape(-1)
+    obst = obstacle_mask(obs, config) if obstacles is None else obstacles
+    out = np.full(pans.size, math.inf)
+    if not obst.any():
+        return out
+    r = obs.ranges
+    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)[obst]
+    pan_g = np.broadcast_to(obs.pans[None, :], r.shape)[obst]
+    dh = r[obst] * np.cos(tilt)
+    x, y = dh * np.cos(pan_g), dh * np.sin(pan_g)
+    for k, p in enumerate(pans):
+        c, s = math.cos(p), math.sin(p)
+        fwd = x * c + y * s
+        sel = (fwd > 0.05) & (np.abs(y * c - x * s) < 0.5 * config.robot.width_m)
+        if sel.any():
+            out[k] = float(fwd[sel].min())
+    return out
+
+
 def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | None:
     """Ground ring seen by the highest usable tilt parallel (thesis 3.4.1 area), map frame.
 
@@ -383,6 +405,9 @@ class Explorer:
         self.log: list = []  # one entry per base: estimated and true pose, node, kind
         self.goals: list = []  # queued goto targets, map-frame (x, y)
         self._ground_r: float | None = None  # ground-seeing radius of the sensor, m
+        # a back-track blocked on its way to ``target``: {"target", "goal", "from", "detour"}
+        self._blocked: dict | None = None
+        self._tries: dict = {}  # "a-b" (edge attempted) -> blocked back-tracks so far
         self._last_obs: Observation | None = None
 
     # building places
@@ -546,8 +571,12 @@ class Explorer:
                 cand.status = Status.FAILED
                 continue
             cand.status = Status.TAKEN
+            self._blocked = None  # exploring from here: a blocked back-track is planned anew
             return Action("explore", i, cand.heading, float(d), candidate=k)
         # global step: back-track
+        act = self._retry_blocked()
+        if act is not None:
+            return act
         while True:
             goal = self._backtrack_goal()
             if goal is None:
@@ -576,6 +605,121 @@ class Explorer:
                 target=int(nxt),
                 goal=int(goal),
             )
+
+    def _retry_blocked(self) -> Action | None:
+        """A back-track that was blocked on its way to a node: first a detour (a short move along
+        the free direction of this bubble nearest to the target's bearing), then the straight
+        move to the target again from where the detour ended. None when nothing is blocked, or
+        when no direction is free (the edge is then given up as failed)."""
+        b = self._blocked
+        i = self.current
+        if b is None:
+            return None
+        tgt = b["target"]
+        if tgt not in self.map.graph or tgt == i:
+            self._blocked = None
+            return None
+        d = self.map.place(tgt).c - self.pose[:2]
+        bearing, dist = float(math.atan2(d[1], d[0])), float(np.hypot(*d))
+        if not b["detour"]:
+            ex = self.config.explorer
+            obs = self._last_obs
+            ahead = math.inf
+            if obs is not None:
+                ahead = free_range(obs, wrap_angle(bearing - self.pose[2]), self.config)
+            if ahead - ex.margin_m >= min(dist, ex.step_m):  # the bubble shows the way clear
+                return Action("backtrack", i, bearing, dist, target=int(tgt), goal=b["goal"])
+        key = f"{min(b['from'], tgt)}-{max(b['from'], tgt)}"
+        self._tries[key] = self._tries.get(key, 0) + 1
+        heading, length = (None, None)
+        if self._tries[key] <= 2 * self.config.explorer.detour_tries:
+            heading, length = self._detour(bearing, dist)
+        if heading is None:
+            self._give_up_edge(b["from"], tgt)
+            return None
+        return Action("backtrack", i, heading, length, target=int(tgt), goal=b["goal"],
+                      detour=True)  # fmt: skip
+
+    def _detour(self, bearing: float, dist: float):
+        """(map heading, length) of a detour toward the blocked target: the first straight leg
+        (at most ``detour_m``) of the shortest way toward it through the current bubble's free
+        space (obstacle returns, see :func:`obstacle_mask`, grown by half the robot's width
+        plus ``detour_clearance_m``; a 0.1 m grid of at most 8 m around the robot, nothing
+        stored), to the target or to the reachable cell nearest to it. The leg goes to the
+        farthest point of that way in straight sight, so it aims through the middle of a door
+        rather than at its frame. (None, None) when no leg of ``min_step_m`` is free."""
+        from scipy import ndimage
+
+        ex = self.config.explorer
+        obs = self._last_obs
+        if obs is None:
+            return None, None
+        obst = obstacle_mask(obs, self.config)
+        rel = wrap_angle(bearing - self.pose[2])  # target in the robot frame
+        tx, ty = dist * math.cos(rel), dist * math.sin(rel)
+        cell = 0.1
+        half = min(max(dist + 1.0, 3.0), 8.0)
+        n = int(round(2 * half / cell)) + 1
+        c0 = n // 2
+        occ = np.zeros((n, n), dtype=bool)
+        r = obs.ranges[obst]
+        t = np.broadcast_to(obs.tilts[:, None], obs.ranges.shape)[obst]
+        pg = np.broadcast_to(obs.pans[None, :], obs.ranges.shape)[obst]
+        dh = r * np.cos(t)
+        ix = np.round(dh * np.cos(pg) / cell).astype(int) + c0
+        iy = np.round(dh * np.sin(pg) / cell).astype(int) + c0
+        keep = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
+        occ[ix[keep], iy[keep]] = True
+        clear = ndimage.distance_transform_edt(~occ) * cell
+        free = clear > 0.5 * self.config.robot.width_m + ex.detour_clearance_m
+        yy, xx = np.meshgrid(np.arange(n), np.arange(n))
+        free |= (np.hypot(xx - c0, yy - c0) * cell <= 0.3) & (clear > 0.15)  # the robot's spot
+        # wavefront from the robot (8-connected): layer k = cells k steps away
+        layer = np.full((n, n), -1, dtype=np.int32)
+        layer[c0, c0] = 0
+        front = np.zeros((n, n), dtype=bool)
+        front[c0, c0] = True
+        k, st = 0, np.ones((3, 3), dtype=bool)
+        while front.any():
+            k += 1
+            front = ndimage.binary_dilation(front, st) & free & (layer < 0)
+            layer[front] = k
+        reach = layer >= 0
+        gx, gy = tx / cell + c0, ty / cell + c0
+        dgoal = np.where(reach, np.hypot(xx - gx, yy - gy), np.inf)
+        g = np.unravel_index(int(np.argmin(dgoal)), dgoal.shape)
+        path = [g]  # back down the layers to the robot
+        while layer[path[-1]] > 0:
+            a, b = path[-1]
+            want = layer[a, b] - 1
+            nb = [(a + u, b + v) for u in (-1, 0, 1) for v in (-1, 0, 1)
+                  if 0 <= a + u < n and 0 <= b + v < n and layer[a + u, b + v] == want]  # fmt: skip
+            path.append(min(nb, key=lambda q: math.hypot(q[0] - a, q[1] - b)))
+        path = path[::-1][1:]
+        sight = free | (clear > 0.5 * self.config.robot.width_m + 0.02)
+        best = None
+        for a, b in path:
+            px, py = (a - c0) * cell, (b - c0) * cell
+            d = math.hypot(px, py)
+            if d > ex.detour_m:
+                break
+            m = max(2, int(d / (0.5 * cell)))
+            sx = np.round(np.linspace(0, px, m) / cell).astype(int) + c0
+            sy = np.round(np.linspace(0, py, m) / cell).astype(int) + c0
+            if sight[sx, sy].all():
+                best = (px, py, d)
+        if best is None or best[2] < ex.min_step_m:
+            return None, None
+        return wrap_angle(self.pose[2] + math.atan2(best[1], best[0])), float(best[2])
+
+    def _give_up_edge(self, a: int, b: int) -> None:
+        """Mark the edge a-b (and the one from the current node, if any) failed: the back-track
+        plans around it over other known paths."""
+        g = self.map.graph
+        for u in {a, self.current}:
+            if u != b and g.has_edge(u, b):
+                g.edges[u, b]["failed"] = True
+        self._blocked = None
 
     def _prune(self, i: int) -> None:
         """3.3.4 (directions to known places), and with ``prune_seen`` the directions whose
@@ -713,12 +857,10 @@ class Explorer:
             cand = self.map.place(src).candidates[act.candidate]
             if node != src:
                 cand.target = node
-        elif not motion.ok and act.target is not None:
-            # a back-track that could not be driven: do not plan over that edge again
-            if self.map.graph.has_edge(src, act.target):
-                self.map.graph.edges[src, act.target]["failed"] = True
         if node != src:
             self.map.add_edge(src, node, traversed=True)
+        if act.kind == "backtrack" and act.target is not None:
+            self._after_backtrack(act, node, motion.ok)
         self.current = node
         if not self.stack or self.stack[-1] != node:
             if act.kind in ("explore", "goto") or self.map.place(node).unexplored():
@@ -726,6 +868,28 @@ class Explorer:
         self._last_obs = obs
         self._log(obs, node, act.kind, estimate)
         return node
+
+    def _after_backtrack(self, act: Action, node: int, ok: bool) -> None:
+        """Bookkeeping of a back-track move: arrived, blocked (detour then retry, at most
+        ``detour_tries`` times per edge), or blocked for good (edge failed: plan around it)."""
+        b = self._blocked
+        tgt = act.target
+        if node == tgt:
+            self._blocked = None
+            return
+        if act.detour:  # the detour is done (or stopped): next, the straight move again
+            if b is not None:
+                b["detour"] = False
+            return
+        if ok:
+            return
+        frm = b["from"] if b is not None and b["target"] == tgt else act.from_node
+        key = f"{min(frm, tgt)}-{max(frm, tgt)}"
+        self._tries[key] = self._tries.get(key, 0) + 1
+        if self._tries[key] > self.config.explorer.detour_tries:
+            self._give_up_edge(frm, tgt)
+            return
+        self._blocked = {"target": int(tgt), "goal": act.goal, "from": int(frm), "detour": True}
 
     def _assign(self, obs: Observation, act: Action, ok: bool = True) -> int:
         m = self.config.map
@@ -736,7 +900,7 @@ class Explorer:
             # returning on purpose to a known place: it is that place when the move was
             # driven (within 2 tau_p of where the map has it) or stopped within tau_p of it
             tgt = self.map.place(act.target)
-            reach = (2.0 if ok else 1.0) * self.map.tau_p
+            reach = (2.0 if ok and not act.detour else 1.0) * self.map.tau_p
             if np.hypot(*(self.pose[:2] - tgt.c)) <= reach:
                 tgt.visits += 1
                 self.pose[:2] = tgt.c  # re-localize on the known place
@@ -772,6 +936,8 @@ class Explorer:
             "update_s": list(self.update_s),
             "correct_s": list(self.correct_s),
             "goals": [list(g) for g in self.goals],
+            "blocked": self._blocked,
+            "tries": dict(self._tries),
         }
 
     def load_state(self, st: dict, tmap: TopoMap) -> None:
@@ -787,6 +953,8 @@ class Explorer:
         self.update_s = list(st.get("update_s", []))
         self.correct_s = list(st.get("correct_s", []))
         self.goals = [tuple(g) for g in st.get("goals", [])]
+        self._blocked = st.get("blocked")
+        self._tries = dict(st.get("tries", {}))
 
 
 # --- the pipeline
