@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
@@ -95,195 +96,6 @@ class LevelRays {
     std::vector<double> a_[3], b_[3];
 };
 
-// One pan's profile in structure-of-arrays form, sorted by d. d_lo[s] = d[s - 1] (0 for s = 0)
-// is the near end of the gap before point s.
-struct Workspace {
-    std::vector<double> d, z, sn, cs, w0, w1, left, d_lo;
-    std::vector<int> row;
-    // Suffix sums of the sloped group and the per-split results of the search.
-    std::vector<double> sw, swd, swdd, swz, swzz, swdz, cost, slope, lam, icept;
-
-    explicit Workspace(int n) {
-        for (auto* v : {&d, &z, &sn, &cs, &w0, &w1, &sw, &swd, &swdd, &swz, &swzz, &swdz, &cost,
-                        &slope, &lam, &icept}) {
-            v->resize(n);
-        }
-        left.resize(n + 1);
-        d_lo.resize(n + 1);
-        row.resize(n);
-    }
-};
-
-struct Split {
-    int s = -1;      // number of points on the ground
-    double b = 0.0;  // slope tan(theta) of the sloped line
-    double lambda = kInf;
-    double cost = kInf;  // weighted residual sum of squares
-};
-
-// The fit of one split s from the suffix sums (W, Wd, Wdd, Wz, Wzz, Wdz) of its sloped group
-// [s, n) and the gap [lo, hi] = [d_{s-1}, d_s] before it. The weighted line z = a + b d meets
-// the ground at lambda = -a / b; when that falls outside the gap, the line is held to a hinge at
-// the nearer end lc of the gap, z = bc (d - lc). With det = W Wdd - Wd^2 > 0, b = num / det and
-// the gap tests are done on num and det without dividing; b and a share one
-// reciprocal. Writes the cost (weighted residual sum of squares, +inf if neither fit exists),
-// the slope, the hinge point and the intercept a (NaN for a hinge).
-struct SplitSums {
-    const double *W, *Wd, *Wdd, *Wz, *Wzz, *Wdz, *lo, *hi, *left;
-    double *cost, *slope, *lam, *icept;
-};
-
-inline void fit_split(const SplitSums& p, int s) {
-    const double W = p.W[s], Wd = p.Wd[s], Wdd = p.Wdd[s], Wz = p.Wz[s], Wzz = p.Wzz[s],
-                 Wdz = p.Wdz[s], lo = p.lo[s], hi = p.hi[s];
-    const double det = W * Wdd - Wd * Wd;
-    const bool det_ok = det > 1e-12 * W * Wdd;
-    const double num = det_ok ? W * Wdz - Wd * Wz : 0.0;
-    const double detg = det_ok ? det : 1.0;
-    // x = -a W and W b, each times det.
-    const double x = num * Wd - Wz * detg, wb = W * num;
-    const bool pos = num > 0.0;
-    const bool below = pos ? x < lo * wb : x > lo * wb;
-    const bool above = pos ? x > hi * wb : x < hi * wb;
-    const bool has_b = num != 0.0;
-    const bool inside = has_b & !below & !above;
-    const double lc = has_b & above & !below ? hi : lo;
-    const double sxz = Wdz - lc * Wz;
-    const double sxx = Wdd - 2.0 * lc * Wd + lc * lc * W;
-    const bool hinge_ok = sxx > 0.0;
-    const double sxxg = hinge_ok ? sxx : 1.0;
-    const double r = 1.0 / (detg * W);
-    const double b = num * (r * W);
-    const double a = (Wz - b * Wd) * (r * detg);
-    const double bc = sxz / sxxg;
-    const double sse_in = Wzz - a * Wz - b * Wdz;
-    const double sse_c = Wzz - bc * sxz;
-    const double sse = inside ? sse_in : sse_c;
-    const double c = p.left[s] + (sse > 0.0 ? sse : 0.0 * sse);
-    p.cost[s] = inside | hinge_ok ? c : kInf;
-    p.slope[s] = inside ? b : bc;
-    p.lam[s] = lc;
-    p.icept[s] = inside ? a : kNaN;
-}
-
-// fit_split on four splits [s, s + 4) at once, operation for operation (no fused multiply-add,
-// so the lanes give the scalar results).
-__attribute__((target("avx2"))) inline void fit_split4(const SplitSums& p, int s) {
-    const __m256d W = _mm256_loadu_pd(p.W + s), Wd = _mm256_loadu_pd(p.Wd + s);
-    const __m256d Wdd = _mm256_loadu_pd(p.Wdd + s), Wz = _mm256_loadu_pd(p.Wz + s);
-    const __m256d Wzz = _mm256_loadu_pd(p.Wzz + s), Wdz = _mm256_loadu_pd(p.Wdz + s);
-    const __m256d lo = _mm256_loadu_pd(p.lo + s), hi = _mm256_loadu_pd(p.hi + s);
-    const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0);
-    const __m256d det = _mm256_sub_pd(_mm256_mul_pd(W, Wdd), _mm256_mul_pd(Wd, Wd));
-    const __m256d det_ok =
-        _mm256_cmp_pd(det, _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-12), W), Wdd), _CMP_GT_OQ);
-    const __m256d num =
-        _mm256_and_pd(det_ok, _mm256_sub_pd(_mm256_mul_pd(W, Wdz), _mm256_mul_pd(Wd, Wz)));
-    const __m256d detg = _mm256_blendv_pd(one, det, det_ok);
-    const __m256d x = _mm256_sub_pd(_mm256_mul_pd(num, Wd), _mm256_mul_pd(Wz, detg));
-    const __m256d wb = _mm256_mul_pd(W, num);
-    const __m256d pos = _mm256_cmp_pd(num, zero, _CMP_GT_OQ);
-    const __m256d lw = _mm256_mul_pd(lo, wb), hw = _mm256_mul_pd(hi, wb);
-    const __m256d below =
-        _mm256_blendv_pd(_mm256_cmp_pd(x, lw, _CMP_GT_OQ), _mm256_cmp_pd(x, lw, _CMP_LT_OQ), pos);
-    const __m256d above =
-        _mm256_blendv_pd(_mm256_cmp_pd(x, hw, _CMP_LT_OQ), _mm256_cmp_pd(x, hw, _CMP_GT_OQ), pos);
-    const __m256d has_b = _mm256_cmp_pd(num, zero, _CMP_NEQ_UQ);
-    const __m256d inside = _mm256_andnot_pd(_mm256_or_pd(below, above), has_b);
-    const __m256d lc =
-        _mm256_blendv_pd(lo, hi, _mm256_andnot_pd(below, _mm256_and_pd(has_b, above)));
-    const __m256d sxz = _mm256_sub_pd(Wdz, _mm256_mul_pd(lc, Wz));
-    const __m256d sxx =
-        _mm256_add_pd(_mm256_sub_pd(Wdd, _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(2.0), lc), Wd)),
-                      _mm256_mul_pd(_mm256_mul_pd(lc, lc), W));
-    const __m256d hinge_ok = _mm256_cmp_pd(sxx, zero, _CMP_GT_OQ);
-    const __m256d sxxg = _mm256_blendv_pd(one, sxx, hinge_ok);
-    const __m256d r = _mm256_div_pd(one, _mm256_mul_pd(detg, W));
-    const __m256d b = _mm256_mul_pd(num, _mm256_mul_pd(r, W));
-    const __m256d a =
-        _mm256_mul_pd(_mm256_sub_pd(Wz, _mm256_mul_pd(b, Wd)), _mm256_mul_pd(r, detg));
-    const __m256d bc = _mm256_div_pd(sxz, sxxg);
-    const __m256d sse_in =
-        _mm256_sub_pd(_mm256_sub_pd(Wzz, _mm256_mul_pd(a, Wz)), _mm256_mul_pd(b, Wdz));
-    const __m256d sse_c = _mm256_sub_pd(Wzz, _mm256_mul_pd(bc, sxz));
-    const __m256d sse = _mm256_blendv_pd(sse_c, sse_in, inside);
-    const __m256d clip =
-        _mm256_blendv_pd(_mm256_mul_pd(zero, sse), sse, _mm256_cmp_pd(sse, zero, _CMP_GT_OQ));
-    const __m256d c = _mm256_add_pd(_mm256_loadu_pd(p.left + s), clip);
-    _mm256_storeu_pd(p.cost + s,
-                     _mm256_blendv_pd(_mm256_set1_pd(kInf), c, _mm256_or_pd(inside, hinge_ok)));
-    _mm256_storeu_pd(p.slope + s, _mm256_blendv_pd(bc, b, inside));
-    _mm256_storeu_pd(p.lam + s, lc);
-    _mm256_storeu_pd(p.icept + s, _mm256_blendv_pd(_mm256_set1_pd(kNaN), a, inside));
-}
-
-// fit_split on eight splits [s, s + 8) at once (AVX-512), operation for operation.
-__attribute__((target("avx512f"), optimize("fp-contract=off"))) inline void fit_split8(
-    const SplitSums& p, int s) {
-    const __m512d W = _mm512_loadu_pd(p.W + s), Wd = _mm512_loadu_pd(p.Wd + s);
-    const __m512d Wdd = _mm512_loadu_pd(p.Wdd + s), Wz = _mm512_loadu_pd(p.Wz + s);
-    const __m512d Wzz = _mm512_loadu_pd(p.Wzz + s), Wdz = _mm512_loadu_pd(p.Wdz + s);
-    const __m512d lo = _mm512_loadu_pd(p.lo + s), hi = _mm512_loadu_pd(p.hi + s);
-    const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
-    const __m512d det = _mm512_sub_pd(_mm512_mul_pd(W, Wdd), _mm512_mul_pd(Wd, Wd));
-    const __mmask8 det_ok = _mm512_cmp_pd_mask(
-        det, _mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(1e-12), W), Wdd), _CMP_GT_OQ);
-    const __m512d num =
-        _mm512_maskz_mov_pd(det_ok, _mm512_sub_pd(_mm512_mul_pd(W, Wdz), _mm512_mul_pd(Wd, Wz)));
-    const __m512d detg = _mm512_mask_blend_pd(det_ok, one, det);
-    const __m512d x = _mm512_sub_pd(_mm512_mul_pd(num, Wd), _mm512_mul_pd(Wz, detg));
-    const __m512d wb = _mm512_mul_pd(W, num);
-    const __mmask8 pos = _mm512_cmp_pd_mask(num, zero, _CMP_GT_OQ);
-    const __m512d lw = _mm512_mul_pd(lo, wb), hw = _mm512_mul_pd(hi, wb);
-    const __mmask8 below = (pos & _mm512_cmp_pd_mask(x, lw, _CMP_LT_OQ)) |
-                           (~pos & _mm512_cmp_pd_mask(x, lw, _CMP_GT_OQ));
-    const __mmask8 above = (pos & _mm512_cmp_pd_mask(x, hw, _CMP_GT_OQ)) |
-                           (~pos & _mm512_cmp_pd_mask(x, hw, _CMP_LT_OQ));
-    const __mmask8 has_b = _mm512_cmp_pd_mask(num, zero, _CMP_NEQ_UQ);
-    const __mmask8 inside = has_b & ~below & ~above;
-    const __m512d lc = _mm512_mask_blend_pd(has_b & above & ~below, lo, hi);
-    const __m512d sxz = _mm512_sub_pd(Wdz, _mm512_mul_pd(lc, Wz));
-    const __m512d sxx =
-        _mm512_add_pd(_mm512_sub_pd(Wdd, _mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(2.0), lc), Wd)),
-                      _mm512_mul_pd(_mm512_mul_pd(lc, lc), W));
-    const __mmask8 hinge_ok = _mm512_cmp_pd_mask(sxx, zero, _CMP_GT_OQ);
-    const __m512d sxxg = _mm512_mask_blend_pd(hinge_ok, one, sxx);
-    const __m512d r = _mm512_div_pd(one, _mm512_mul_pd(detg, W));
-    const __m512d b = _mm512_mul_pd(num, _mm512_mul_pd(r, W));
-    const __m512d a =
-        _mm512_mul_pd(_mm512_sub_pd(Wz, _mm512_mul_pd(b, Wd)), _mm512_mul_pd(r, detg));
-    const __m512d bc = _mm512_div_pd(sxz, sxxg);
-    const __m512d sse_in =
-        _mm512_sub_pd(_mm512_sub_pd(Wzz, _mm512_mul_pd(a, Wz)), _mm512_mul_pd(b, Wdz));
-    const __m512d sse_c = _mm512_sub_pd(Wzz, _mm512_mul_pd(bc, sxz));
-    const __m512d sse = _mm512_mask_blend_pd(inside, sse_c, sse_in);
-    const __m512d clip = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(sse, zero, _CMP_GT_OQ),
-                                              _mm512_mul_pd(zero, sse), sse);
-    const __m512d c = _mm512_add_pd(_mm512_loadu_pd(p.left + s), clip);
-    _mm512_storeu_pd(p.cost + s, _mm512_mask_blend_pd(inside | hinge_ok, _mm512_set1_pd(kInf), c));
-    _mm512_storeu_pd(p.slope + s, _mm512_mask_blend_pd(inside, bc, b));
-    _mm512_storeu_pd(p.lam + s, lc);
-    _mm512_storeu_pd(p.icept + s, _mm512_mask_blend_pd(inside, _mm512_set1_pd(kNaN), a));
-}
-
-// fit_split8 over splits [0, s_max] in steps of eight, as fit_splits_wide.
-__attribute__((target("avx512f"), optimize("fp-contract=off"))) int fit_splits_512(
-    const SplitSums& p, int s_max, double* least) {
-    __m512d m = _mm512_set1_pd(kInf);
-    int s = 0;
-    for (; s + 7 <= s_max; s += 8) {
-        fit_split8(p, s);
-        const __m512d c = _mm512_loadu_pd(p.cost + s);
-        m = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(c, m, _CMP_LT_OQ), m, c);  // NaN keeps m
-    }
-    double lanes[8];
-    _mm512_storeu_pd(lanes, m);
-    double l = kInf;
-    for (double v : lanes) l = std::min(l, v);
-    *least = l;
-    return s;
-}
-
 bool cpu_has_avx512() {
     static const bool has = __builtin_cpu_supports("avx512f");
     return has;
@@ -292,107 +104,6 @@ bool cpu_has_avx512() {
 bool cpu_has_avx2() {
     static const bool has = __builtin_cpu_supports("avx2");
     return has;
-}
-
-// fit_split4 over splits [0, s_max] in steps of four; returns where it stopped and the least
-// cost so far (NaN costs never win).
-__attribute__((target("avx2"))) int fit_splits_wide(const SplitSums& p, int s_max, double* least) {
-    __m256d m = _mm256_set1_pd(kInf);
-    int s = 0;
-    for (; s + 3 <= s_max; s += 4) {
-        fit_split4(p, s);
-        m = _mm256_min_pd(_mm256_loadu_pd(p.cost + s), m);  // a NaN cost keeps m
-    }
-    double lanes[4];
-    _mm256_storeu_pd(lanes, m);
-    *least = std::min(std::min(lanes[0], lanes[1]), std::min(lanes[2], lanes[3]));
-    return s;
-}
-
-// The largest i <= s_max with c[i] == v (one exists), four at a time from the top.
-__attribute__((target("avx2"))) int last_equal_wide(const double* c, int s_max, double v) {
-    const __m256d vv = _mm256_set1_pd(v);
-    int i = s_max - 3;
-    for (; i >= 0; i -= 4) {
-        const int mask = _mm256_movemask_pd(_mm256_cmp_pd(_mm256_loadu_pd(c + i), vv, _CMP_EQ_OQ));
-        if (mask) return i + 31 - __builtin_clz(static_cast<unsigned>(mask));
-    }
-    for (i += 3; !(c[i] == v); --i) {
-    }
-    return i;
-}
-
-// Breakpoint search over a profile of n points sorted by d: points [0, s) on z = 0, points
-// [s, n) on the line z = b (d - lambda) (lambda in [d_{s-1}, d_s], the line meets the ground
-// between the two groups). w1: weights of each point's residual on the sloped line; ws.left
-// holds the prefix sums of the ground residuals w0 z^2. Every split comes from suffix sums, O(n)
-// in all. Returns the best split (first strict minimum in the order flat, s = n - min_points,
-// ..., 0, i.e. the largest s of the least cost); s == n is the flat model. kWide: four splits
-// per step on AVX2 lanes (the same arithmetic, so the same result).
-template <bool kWide>
-inline Split search_impl(Workspace& ws, int n, int min_points) {
-    const double* __restrict d = ws.d.data();
-    const double* __restrict z = ws.z.data();
-    const double* __restrict w1 = ws.w1.data();
-    double* __restrict sw = ws.sw.data();
-    double* __restrict swd = ws.swd.data();
-    double* __restrict swdd = ws.swdd.data();
-    double* __restrict swz = ws.swz.data();
-    double* __restrict swzz = ws.swzz.data();
-    double* __restrict swdz = ws.swdz.data();
-    double W = 0, Wd = 0, Wdd = 0, Wz = 0, Wzz = 0, Wdz = 0;
-    for (int s = n - 1; s >= 0; --s) {
-        const double w = w1[s], wd = w * d[s], wz = w * z[s];
-        W += w, Wd += wd, Wdd += wd * d[s], Wz += wz, Wzz += wz * z[s], Wdz += wd * z[s];
-        sw[s] = W, swd[s] = Wd, swdd[s] = Wdd, swz[s] = Wz, swzz[s] = Wzz, swdz[s] = Wdz;
-    }
-    const int s_max = n - min_points;  // the sloped line needs min_points points
-    const SplitSums p{sw,
-                      swd,
-                      swdd,
-                      swz,
-                      swzz,
-                      swdz,
-                      ws.d_lo.data(),
-                      d,
-                      ws.left.data(),
-                      ws.cost.data(),
-                      ws.slope.data(),
-                      ws.lam.data(),
-                      ws.icept.data()};
-    const double* cost = ws.cost.data();
-    int s = 0;
-    double least = kInf;
-    if constexpr (kWide) {
-        // Eight lanes where there is AVX-512, then four, then one at a time.
-        double l8 = kInf;
-        if (cpu_has_avx512()) s = fit_splits_512(p, s_max, &l8);
-        double l4 = kInf;
-        const SplitSums rest{p.W + s,     p.Wd + s,  p.Wdd + s,  p.Wz + s,   p.Wzz + s,
-                             p.Wdz + s,   p.lo + s,  p.hi + s,   p.left + s, p.cost + s,
-                             p.slope + s, p.lam + s, p.icept + s};
-        s += fit_splits_wide(rest, s_max - s, &l4);
-        least = std::min(l8, l4);
-    }
-    for (; s <= s_max; ++s) {
-        fit_split(p, s);
-        if (cost[s] < least) least = cost[s];
-    }
-    Split best;
-    best.s = n;
-    best.cost = ws.left[n];
-    if (least < best.cost) {
-        int i = s_max;
-        if constexpr (kWide) {
-            i = last_equal_wide(cost, s_max, least);
-        } else {
-            while (!(cost[i] == least)) --i;
-        }
-        best.s = i, best.cost = least, best.b = ws.slope[i];
-        const double a = ws.icept[i];
-        best.lambda = std::isnan(a) ? ws.lam[i] : -a / best.b;
-    }
-    return best;
 }
 
 // Runs body(k0, k1) over [0, n) split into n_threads contiguous chunks.
@@ -409,237 +120,58 @@ void parallel_chunks(int n, int n_threads, const Body& body) {
     for (auto& th : pool) th.join();
 }
 
-// w[i] = 1 / max(|sn[i] - b cs[i]|, kGrazeFloor)^2 (the inverse range-noise variance of a
-// height residual), four at a time.
-__attribute__((target("avx2"))) int noise_weights_wide(const double* sn, const double* cs, double b,
-                                                       double* w, int n) {
-    const __m256d vb = _mm256_set1_pd(b), floor = _mm256_set1_pd(kGrazeFloor);
-    const __m256d one = _mm256_set1_pd(1.0), abs_mask = _mm256_set1_pd(-0.0);
-    int i = 0;
-    for (; i + 4 <= n; i += 4) {
-        const __m256d g = _mm256_andnot_pd(
-            abs_mask,
-            _mm256_sub_pd(_mm256_loadu_pd(sn + i), _mm256_mul_pd(vb, _mm256_loadu_pd(cs + i))));
-        const __m256d gf = _mm256_max_pd(g, floor);
-        _mm256_storeu_pd(w + i, _mm256_div_pd(one, _mm256_mul_pd(gf, gf)));
-    }
-    return i;
-}
-
-template <bool kWide>
-inline void noise_weights(const double* sn, const double* cs, double b, double* w, int n) {
-    int i = 0;
-    if constexpr (kWide) i = noise_weights_wide(sn, cs, b, w, n);
-    for (; i < n; ++i) {
-        const double g = std::max(std::abs(sn[i] - b * cs[i]), kGrazeFloor);
-        w[i] = 1.0 / (g * g);
-    }
-}
-
-// atan on four lanes, to double precision: Cephes' reduction to |x| <= tan(pi / 8) and its
-// rational approximation (relative error about 2e-16, as the C library's).
-__attribute__((target("avx2"))) inline __m256d atan4(__m256d x) {
-    const __m256d sign_mask = _mm256_set1_pd(-0.0), one = _mm256_set1_pd(1.0);
-    const __m256d sign = _mm256_and_pd(x, sign_mask), xa = _mm256_andnot_pd(sign_mask, x);
-    const __m256d big = _mm256_cmp_pd(xa, _mm256_set1_pd(2.41421356237309504880), _CMP_GT_OQ);
-    const __m256d mid = _mm256_andnot_pd(big, _mm256_cmp_pd(xa, _mm256_set1_pd(0.66), _CMP_GT_OQ));
-    // big: -1 / x, mid: (x - 1) / (x + 1), else x.
-    const __m256d num = _mm256_blendv_pd(_mm256_blendv_pd(xa, _mm256_sub_pd(xa, one), mid),
-                                         _mm256_set1_pd(-1.0), big);
-    const __m256d den =
-        _mm256_blendv_pd(_mm256_blendv_pd(one, _mm256_add_pd(xa, one), mid), xa, big);
-    const __m256d xr = _mm256_div_pd(num, den);
-    const __m256d y0 =
-        _mm256_blendv_pd(_mm256_blendv_pd(_mm256_setzero_pd(), _mm256_set1_pd(M_PI_4), mid),
-                         _mm256_set1_pd(M_PI_2), big);
-    const double more = 6.123233995736765886130E-17;
-    const __m256d extra =
-        _mm256_blendv_pd(_mm256_blendv_pd(_mm256_setzero_pd(), _mm256_set1_pd(0.5 * more), mid),
-                         _mm256_set1_pd(more), big);
-    const __m256d z = _mm256_mul_pd(xr, xr);
-    __m256d pz = _mm256_set1_pd(-8.750608600031904122785E-1);
-    for (double c : {-1.615753718733365076637E1, -7.500855792314704667340E1,
-                     -1.228866684490136173410E2, -6.485021904942025371773E1}) {
-        pz = _mm256_add_pd(_mm256_mul_pd(pz, z), _mm256_set1_pd(c));
-    }
-    __m256d qz = _mm256_add_pd(z, _mm256_set1_pd(2.485846490142306297962E1));
-    for (double c : {1.650270098316988542046E2, 4.328810604912902668951E2,
-                     4.853903996359136964868E2, 1.945506571482613964425E2}) {
-        qz = _mm256_add_pd(_mm256_mul_pd(qz, z), _mm256_set1_pd(c));
-    }
-    const __m256d r = _mm256_div_pd(_mm256_mul_pd(z, pz), qz);
-    const __m256d t = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(xr, r), xr), extra);
-    return _mm256_or_pd(_mm256_add_pd(y0, t), sign);
-}
-
-// v[i] = atan(v[i]) for i < n, four at a time; returns how many were done.
-__attribute__((target("avx2"))) int atan_in_place_wide(double* v, int n) {
-    int i = 0;
-    for (; i + 4 <= n; i += 4) _mm256_storeu_pd(v + i, atan4(_mm256_loadu_pd(v + i)));
-    return i;
-}
-
-template <bool kWide>
-inline void atan_in_place(double* v, int n) {
-    int i = 0;
-    if constexpr (kWide) i = atan_in_place_wide(v, n);
-    for (; i < n; ++i) v[i] = std::atan(v[i]);
-}
-
-// Levelled sine and cosine of the tilts of one pan (see LevelRays), four tilts at a time;
-// returns how many were done.
-__attribute__((target("avx2"))) int levelled_pan_wide(const double* c2, double a0, double a1,
-                                                      double a2, const double* b0, const double* b1,
-                                                      const double* b2, double* sn, double* cs,
-                                                      int nt) {
-    const __m256d va0 = _mm256_set1_pd(a0), va1 = _mm256_set1_pd(a1), va2 = _mm256_set1_pd(a2);
-    int j = 0;
-    for (; j + 4 <= nt; j += 4) {
-        const __m256d c = _mm256_loadu_pd(c2 + j);
-        const __m256d x = _mm256_add_pd(_mm256_mul_pd(c, va0), _mm256_loadu_pd(b0 + j));
-        const __m256d y = _mm256_add_pd(_mm256_mul_pd(c, va1), _mm256_loadu_pd(b1 + j));
-        _mm256_storeu_pd(sn + j, _mm256_add_pd(_mm256_mul_pd(c, va2), _mm256_loadu_pd(b2 + j)));
-        _mm256_storeu_pd(cs + j,
-                         _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(x, x), _mm256_mul_pd(y, y))));
-    }
-    return j;
-}
-
-struct PanContext {
-    const RangesRef& ranges;
-    const LevelRays& rays;
-    const GridTrig& trig;
+// What the lanes of slope_pans read: the ranges, the levelled rays (LevelRays) and the options.
+struct SlopeContext {
+    const double* ranges;
+    std::ptrdiff_t stride;  // between tilt rows of the ranges
+    bool identity;          // level sensor: the grid's own tilt sine and cosine
+    const double *a0, *a1, *a2, *b0, *b1, *b2, *c2, *s2;
     const SlopeOptions& options;
     double h, sigma, sin_max;
     int nt;
 };
 
-// The slope map of pans [k0, k1) (see slope_map). kWide: compiled for AVX2 lanes.
-template <bool kWide>
-__attribute__((always_inline)) inline void slope_pans(const PanContext& c, int k0, int k1,
-                                                      SlopeMap& out) {
-    const RangesRef& ranges = c.ranges;
-    const LevelRays& rays = c.rays;
-    const GridTrig& trig = c.trig;
-    const SlopeOptions& options = c.options;
-    const double h = c.h, sigma = c.sigma, sin_max = c.sin_max;
-    const int nt = c.nt;
-    Workspace ws(nt);
-    // Levelled sine and cosine of each tilt of one pan (the tables themselves when level).
-    std::vector<double> pan_sn(nt), pan_cs(nt);
-    for (int k = k0; k < k1; ++k) {
-        const double* sn_k = trig.s2.data();
-        const double* cs_k = trig.c2.data();
-        if (!rays.identity()) {
-            const double a0 = rays.a(0)[k], a1 = rays.a(1)[k], a2 = rays.a(2)[k];
-            const double *b0 = rays.b(0), *b1 = rays.b(1), *b2 = rays.b(2);
-            int j0 = 0;
-            if constexpr (kWide) {
-                j0 = levelled_pan_wide(trig.c2.data(), a0, a1, a2, b0, b1, b2, pan_sn.data(),
-                                       pan_cs.data(), nt);
-            }
-            for (int j = j0; j < nt; ++j) {
-                const double c2 = trig.c2[j];
-                const double x = c2 * a0 + b0[j], y = c2 * a1 + b1[j];
-                pan_sn[j] = c2 * a2 + b2[j];
-                pan_cs[j] = std::sqrt(x * x + y * y);
-            }
-            sn_k = pan_sn.data(), cs_k = pan_cs.data();
-        }
-        int n = 0;
-        for (int j = 0; j < nt; ++j) {
-            const double rho = ranges(j, k);
-            if (!(rho > 0.0 && rho < kInf)) continue;  // NaN: no data, +inf: open
-            if (!(sn_k[j] < sin_max)) continue;        // only rays looking down (f2 < f_H)
-            const double d = rho * cs_k[j];
-            if (d > options.max_distance) continue;
-            ws.d[n] = d, ws.z[n] = h + rho * sn_k[j], ws.sn[n] = sn_k[j], ws.cs[n] = cs_k[j];
-            ws.row[n++] = j;
-        }
-        out.n_points[k] = n;
-        if (n < options.min_points) continue;
-        // Rows ascend in tilt, so d is nearly sorted already: a stable insertion sort.
-        for (int i = 1; i < n; ++i) {
-            const double d = ws.d[i], z = ws.z[i], sn = ws.sn[i], cs = ws.cs[i];
-            const int row = ws.row[i];
-            int m = i;
-            for (; m > 0 && ws.d[m - 1] > d; --m) {
-                ws.d[m] = ws.d[m - 1], ws.z[m] = ws.z[m - 1], ws.sn[m] = ws.sn[m - 1];
-                ws.cs[m] = ws.cs[m - 1], ws.row[m] = ws.row[m - 1];
-            }
-            ws.d[m] = d, ws.z[m] = z, ws.sn[m] = sn, ws.cs[m] = cs, ws.row[m] = row;
-        }
-        ws.d_lo[0] = 0.0;
-        for (int i = 0; i < n; ++i) ws.d_lo[i + 1] = ws.d[i];
-
-        // Each residual is weighted by the inverse of the variance range noise gives it: z on
-        // the ground moves by d_rho sin f2, the residual z - b d on the sloped line by
-        // d_rho (sin f2 - b cos f2). The first pass takes b = 0 (flat ground), each later one
-        // the previous pass' slope. With no passes: plain least squares in height.
-        const int passes = options.reweight_passes;
-        if (passes > 0) {
-            noise_weights<kWide>(ws.sn.data(), ws.cs.data(), 0.0, ws.w0.data(), n);
-        } else {
-            std::fill_n(ws.w0.begin(), n, 1.0);
-            std::fill_n(ws.w1.begin(), n, 1.0);
-        }
-        ws.left[0] = 0.0;  // left[s] = sum_{i<s} w0 z^2
-        for (int i = 0; i < n; ++i) ws.left[i + 1] = ws.left[i] + ws.w0[i] * ws.z[i] * ws.z[i];
-        Split best;
-        if (passes == 0) best = search_impl<kWide>(ws, n, options.min_points);
-        for (int pass = 0; pass < passes; ++pass) {
-            const double b = pass > 0 && best.s < n ? best.b : 0.0;
-            if (b == 0.0) {  // flat ground: the ground weights
-                std::copy_n(ws.w0.begin(), n, ws.w1.begin());
-            } else {
-                noise_weights<kWide>(ws.sn.data(), ws.cs.data(), b, ws.w1.data(), n);
-            }
-            best = search_impl<kWide>(ws, n, options.min_points);
-        }
-        const double flat_cost = ws.left[n];
-        // With the weights the costs are in range units: the gain counts noise variances.
-        const double gain = (flat_cost - best.cost) / (sigma * sigma);
-        const double theta = std::atan(best.b);
-        const bool sloped =
-            best.s < n && gain > options.min_gain && std::abs(theta) >= options.min_slope;
-
-        double sse = 0.0;
-        if (!sloped) {
-            for (int i = 0; i < n; ++i) sse += ws.z[i] * ws.z[i];
-            out.kind[k] = SlopeKind::kFlat;
-            out.theta[k] = 0.0;
-            out.lambda1[k] = kInf;
-        } else {
-            // Eq 2.2: beyond f2* a ramp returns rho < h / |sin f2| (z > 0), an incline the
-            // opposite; the sign of the fitted line's heights is that test.
-            out.kind[k] = best.b > 0.0 ? SlopeKind::kRamp : SlopeKind::kIncline;
-            out.theta[k] = theta;
-            out.lambda1[k] = best.lambda;
-            out.f2_star[k] = -std::atan2(h, best.lambda);
-            int m = 0;  // cells with a per-tilt slope, gathered in ws.cost / ws.lam
-            for (int i = 0; i < n; ++i) {
-                const double run = ws.d[i] - best.lambda;
-                const double model = run > 0.0 ? best.b * run : 0.0;
-                sse += (ws.z[i] - model) * (ws.z[i] - model);
-                // Eq 2.11's per-tilt slope: the point seen from the slope start.
-                if (run >= options.tilt_slope_min_run) {
-                    ws.cost[m] = ws.z[i] / run;
-                    ws.row[m++] = ws.row[i];
-                }
-            }
-            atan_in_place<kWide>(ws.cost.data(), m);
-            for (int i = 0; i < m; ++i) out.tilt_theta(ws.row[i], k) = ws.cost[i];
-        }
-        out.rms[k] = std::sqrt(sse / n);
-    }
-}
-
-__attribute__((target("avx2"))) void slope_pans_avx2(const PanContext& c, int k0, int k1,
-                                                     SlopeMap& out) {
-    slope_pans<true>(c, k0, k1, out);
-}
-
 }  // namespace
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+
+#pragma GCC push_options
+#pragma GCC target("avx512f")
+#pragma GCC optimize("fp-contract=off")
+#define KW 8
+namespace {
+namespace lanes8 {
+#include "terrain_lanes.inc"
+}  // namespace lanes8
+}  // namespace
+#undef KW
+#pragma GCC pop_options
+
+#pragma GCC push_options
+#pragma GCC target("avx2")
+#pragma GCC optimize("fp-contract=off")
+#define KW 4
+namespace {
+namespace lanes4 {
+#include "terrain_lanes.inc"
+}  // namespace lanes4
+}  // namespace
+#undef KW
+#pragma GCC pop_options
+
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+#define KW 2
+namespace {
+namespace lanes2 {
+#include "terrain_lanes.inc"
+}  // namespace lanes2
+}  // namespace
+#undef KW
+#pragma GCC pop_options
+
+#pragma GCC diagnostic pop
 
 SlopeMap slope_map(const Bubble& bubble, double sensor_height, const SlopeOptions& options,
                    const Attitude& attitude) {
@@ -665,14 +197,34 @@ SlopeMap slope_map(const RangesRef& ranges, const BubbleGrid& grid, double senso
     out.f2_star = Eigen::VectorXd::Constant(np, kNaN);
     out.rms = Eigen::VectorXd::Constant(np, kNaN);
     out.n_points = Eigen::VectorXi::Zero(np);
-    out.tilt_theta = Surface::Constant(nt, np, kNaN);
+    out.tilt_theta.resize(nt, np);  // every cell is written
 
-    parallel_chunks(np, options.n_threads, [&](int k0, int k1) {
-        const PanContext c{ranges, rays, trig, options, h, sigma, sin_max, nt};
-        if (cpu_has_avx2()) {
-            slope_pans_avx2(c, k0, k1, out);
+    const SlopeContext c{ranges.data(),
+                         ranges.outerStride(),
+                         rays.identity(),
+                         rays.a(0),
+                         rays.a(1),
+                         rays.a(2),
+                         rays.b(0),
+                         rays.b(1),
+                         rays.b(2),
+                         trig.c2.data(),
+                         trig.s2.data(),
+                         options,
+                         h,
+                         sigma,
+                         sin_max,
+                         nt};
+    // Threads take whole vectors of pans (eight: the widest lanes).
+    const int n_vec = (np + 7) / 8;
+    parallel_chunks(n_vec, options.n_threads, [&](int v0, int v1) {
+        const int k0 = 8 * v0, k1 = std::min(8 * v1, np);
+        if (cpu_has_avx512()) {
+            lanes8::slope_pans(c, k0, k1, out);
+        } else if (cpu_has_avx2()) {
+            lanes4::slope_pans(c, k0, k1, out);
         } else {
-            slope_pans<false>(c, k0, k1, out);
+            lanes2::slope_pans(c, k0, k1, out);
         }
     });
     return out;
