@@ -26,6 +26,14 @@ inline vd load(const double* p, int n, double fill) {
     return v;
 }
 
+inline void store(double* p, vd v, int n) {
+    if (n == KW) {
+        std::memcpy(p, &v, sizeof v);
+    } else {
+        for (int l = 0; l < n; ++l) p[l] = v[l];
+    }
+}
+
 inline vd vsqrt(vd x) {
 #if KW == 8
     return (vd)_mm512_mask_sqrt_pd((__m512d)x, 0xFF, (__m512d)x);
@@ -38,11 +46,18 @@ inline vd vsqrt(vd x) {
 
 inline vd vabs(vd x) { return (vd)((vm)x & (vm{} + 0x7fffffffffffffffLL)); }
 
-inline bool any(vm m) {
-    long long r = 0;
-    for (int l = 0; l < KW; ++l) r |= m[l];
-    return r != 0;
+// Lane l of m (all bits set or clear) as bit l.
+inline unsigned bits(vm m) {
+#if KW == 8
+    return _mm512_test_epi64_mask((__m512i)m, (__m512i)m);
+#elif KW == 4
+    return _mm256_movemask_pd((__m256d)m);
+#else
+    return _mm_movemask_pd((__m128d)m);
+#endif
 }
+
+inline bool any(vm m) { return bits(m) != 0; }
 
 // Inverse range-noise variance of a height residual on the line of slope b:
 // 1 / max(|sn - b cs|, kGrazeFloor)^2.
@@ -52,17 +67,17 @@ inline vd noise_weight(vd sn, vd cs, vd b) {
     return 1.0 / (gf * gf);
 }
 
-// atan to double precision: Cephes' reduction to |x| <= tan(pi / 8) and its rational
-// approximation (relative error about 2e-16, as the C library's).
-inline vd vatan(vd x) {
+// atan(y / x) to double precision: Cephes' reduction of |y / x| to at most tan(pi / 8), done
+// on y and x, and its rational approximation (relative error about 2e-16, as the C library's).
+inline vd vatan_ratio(vd y, vd x) {
     const vm sign_mask = vm{} + static_cast<long long>(0x8000000000000000ULL);
-    const vm sign = (vm)x & sign_mask;
-    const vd xa = (vd)((vm)x & ~sign_mask), one = splat(1.0);
-    const vm big = xa > 2.41421356237309504880;
-    const vm mid = ~big & (xa > 0.66);
-    // big: -1 / x, mid: (x - 1) / (x + 1), else x.
-    const vd num = big ? splat(-1.0) : mid ? xa - one : xa;
-    const vd den = big ? xa : mid ? xa + one : one;
+    const vm sign = ((vm)y ^ (vm)x) & sign_mask;
+    const vd ya = vabs(y), xa = vabs(x);
+    const vm big = ya > 2.41421356237309504880 * xa;
+    const vm mid = ~big & (ya > 0.66 * xa);
+    // big: -x / y, mid: (y - x) / (y + x), else y / x (of the magnitudes).
+    const vd num = big ? -xa : mid ? ya - xa : ya;
+    const vd den = big ? ya : mid ? ya + xa : xa;
     const vd xr = num / den;
     const double more = 6.123233995736765886130E-17;
     const vd y0 = big ? splat(M_PI_2) : mid ? splat(M_PI_4) : splat(0.0);
@@ -91,12 +106,16 @@ class Lanes {
   public:
     vd *d, *z, *sn, *cs, *w0, *w1, *left;  // [point], left [nt + 1]
     vm* ok;
-    std::vector<int> row;  // tilt row of each sorted point, [point * KW + lane]
+    vd* tt;                       // per-tilt slopes [point]
+    std::vector<unsigned> moved;  // [point]: lanes whose point moves in the sort
+    std::vector<int> row;         // tilt row of each sorted point, [point * KW + lane]
+    int fix_lo[KW], fix_hi[KW];
     std::vector<double> td, tz, tsn, tcs;
     std::vector<int> trow;
 
     explicit Lanes(int nt)
-        : store_(static_cast<size_t>(8 * nt + 1) * KW + 8),
+        : store_(static_cast<size_t>(9 * nt + 1) * KW + 8),
+          moved(nt),
           row(static_cast<size_t>(nt) * KW),
           td(nt),
           tz(nt),
@@ -108,6 +127,7 @@ class Lanes {
         vd* p = reinterpret_cast<vd*>((base + 63) & ~std::uintptr_t{63});
         for (vd** v : {&d, &z, &sn, &cs, &w0, &w1}) *v = p, p += nt;
         left = p, p += nt + 1;
+        tt = p, p += nt;
         ok = reinterpret_cast<vm*>(p);
     }
 };
@@ -129,8 +149,10 @@ inline Best search(const Lanes& ws, int nt, vd n, int min_points) {
     const vd zero = splat(0.0), one = splat(1.0), inf = splat(kInf), nan = splat(kNaN);
     Best best{n, ws.left[nt], zero, nan, inf};  // the unusable tail adds zeros: left[nt] = left[n]
     const vd s_last = n - static_cast<double>(min_points);
+    const vm sign_mask = vm{} + static_cast<long long>(0x8000000000000000ULL);
     vd W = zero, Wd = zero, Wdd = zero, Wz = zero, Wzz = zero, Wdz = zero;
-    for (int s = nt - 1; s >= 0; --s) {
+    vd split = splat(nt - 1);
+    for (int s = nt - 1; s >= 0; --s, split -= 1.0) {
         const vd w = w1[s], wd = w * d[s], wz = w * z[s];
         W += w, Wd += wd, Wdd += wd * d[s], Wz += wz, Wzz += wz * z[s], Wdz += wd * z[s];
         if (s > nt - min_points) continue;  // no lane has min_points points beyond s
@@ -139,15 +161,13 @@ inline Best search(const Lanes& ws, int nt, vd n, int min_points) {
         const vm det_ok = det > 1e-12 * W * Wdd;
         const vd num = det_ok ? W * Wdz - Wd * Wz : zero;
         const vd detg = det_ok ? det : one;
-        // x = -a W and W b, each times det.
+        // x = -a W and W b, each times det; the gap tests on x and W b times the sign of b.
         const vd x = num * Wd - Wz * detg, wb = W * num;
-        const vm pos = num > 0.0;
-        const vd lw = lo * wb, hw = hi * wb;
-        const vm below = pos ? (vm)(x < lw) : (vm)(x > lw);
-        const vm above = pos ? (vm)(x > hw) : (vm)(x < hw);
+        const vd xs = (vd)((vm)x ^ ((vm)num & sign_mask)), awb = vabs(wb);
+        const vm below = xs<lo * awb, above = xs> hi * awb;  // lo <= hi: not both
         const vm has_b = num != 0.0;
-        const vm inside = has_b & ~below & ~above;
-        const vd lc = (has_b & above & ~below) ? hi : lo;
+        const vm inside = has_b & ~(below | above);
+        const vd lc = (has_b & above) ? hi : lo;
         const vd sxz = Wdz - lc * Wz;
         const vd sxx = Wdd - 2.0 * lc * Wd + lc * lc * W;
         const vm hinge_ok = sxx > 0.0;
@@ -162,11 +182,10 @@ inline Best search(const Lanes& ws, int nt, vd n, int min_points) {
         const vd sse_in = Wzz - a * Wz - b * Wdz;
         const vd sse_c = Wzz - bc * sxz;
         const vd sse = inside ? sse_in : sse_c;
-        const vd c = ws.left[s] + (sse > 0.0 ? sse : 0.0 * sse);
-        const vd cost = (inside | hinge_ok) ? c : inf;
-        // A NaN cost never wins.
-        const vm take = (splat(s) <= s_last) & (cost < best.cost);
-        best.s = take ? splat(s) : best.s;
+        const vd cost = ws.left[s] + (sse > 0.0 ? sse : 0.0 * sse);
+        // Neither fit: no cost; a NaN cost never wins.
+        const vm take = (split <= s_last) & (inside | hinge_ok) & (cost < best.cost);
+        best.s = take ? split : best.s;
         best.cost = take ? cost : best.cost;
         best.b = take ? (inside ? b : bc) : best.b;
         best.icept = take ? (inside ? a : nan) : best.icept;
@@ -177,8 +196,9 @@ inline Best search(const Lanes& ws, int nt, vd n, int min_points) {
 
 // Gathers pans [k, k + n_live) into the lanes (n_live <= KW, the rest stay empty): each lane's
 // usable points sorted by d, then its unusable cells (d = z = 0, zero weight). Returns the
-// number of usable points per lane and whether any lane's points are not simply its tilt rows
-// in order (then ws.row holds each point's row).
+// number of usable points per lane. Where a lane's points are not simply its tilt rows in
+// order, *permuted is set, ws.row holds each point's row and ws.fix_lo / fix_hi the range of
+// points that left their row (empty: fix_lo > fix_hi).
 inline vd gather(const SlopeContext& c, int k, int n_live, Lanes& ws, bool* permuted) {
     const int nt = c.nt;
     const vd inf = splat(kInf);
@@ -188,8 +208,8 @@ inline vd gather(const SlopeContext& c, int k, int n_live, Lanes& ws, bool* perm
         a0 = load(c.a0 + k, n_live, 0.0), a1 = load(c.a1 + k, n_live, 0.0);
         a2 = load(c.a2 + k, n_live, 0.0);
     }
-    vm bad = vm{};
-    vd prev = splat(-kInf);
+    vm unusable = vm{}, moved = vm{};
+    vd top = splat(-kInf);  // the largest d so far
     for (int j = 0; j < nt; ++j) {
         const vd rho = load(c.ranges + static_cast<std::ptrdiff_t>(j) * c.stride + k, n_live, kNaN);
         vd sn, cs;
@@ -206,60 +226,71 @@ inline vd gather(const SlopeContext& c, int k, int n_live, Lanes& ws, bool* perm
         // NaN: no data, +inf: open; only rays looking down (f2 < f_H) and near enough.
         const vm ok = (rho > 0.0) & (rho < inf) & (sn < sin_max) & ~(d > max_d);
         ws.d[j] = d, ws.z[j] = c.h + rho * sn, ws.sn[j] = sn, ws.cs[j] = cs, ws.ok[j] = ok;
-        bad |= ~ok | (d < prev);
-        prev = d;
+        // The points an insertion sort moves: those below an earlier one.
+        const vm m = d < top;
+        ws.moved[j] = bits(m);
+        moved |= m, unusable |= ~ok;
+        top = d > top ? d : top;
     }
     vd n = splat(nt);
-    *permuted = any(bad);
+    *permuted = any(moved | unusable);
     if (!*permuted) return n;
     for (int j = 0; j < nt; ++j) {
         for (int l = 0; l < KW; ++l) ws.row[j * KW + l] = j;
     }
+    for (int l = 0; l < KW; ++l) ws.fix_lo[l] = nt, ws.fix_hi[l] = -1;
+    // The lane's points, KW apart.
+    double* const d0 = reinterpret_cast<double*>(ws.d);
+    double* const z0 = reinterpret_cast<double*>(ws.z);
+    double* const sn0 = reinterpret_cast<double*>(ws.sn);
+    double* const cs0 = reinterpret_cast<double*>(ws.cs);
+    // Stable insertion of point i of lane l into the sorted points before it.
+    auto insert = [&](int l, int i) {
+        double *d = d0 + l, *z = z0 + l, *sn = sn0 + l, *cs = cs0 + l;
+        int* row = ws.row.data() + l;
+        const double di = d[i * KW], zi = z[i * KW], sni = sn[i * KW], csi = cs[i * KW];
+        const int ri = row[i * KW];
+        int q = i;
+        for (; q > 0 && d[(q - 1) * KW] > di; --q) {
+            d[q * KW] = d[(q - 1) * KW], z[q * KW] = z[(q - 1) * KW];
+            sn[q * KW] = sn[(q - 1) * KW], cs[q * KW] = cs[(q - 1) * KW];
+            row[q * KW] = row[(q - 1) * KW];
+        }
+        d[q * KW] = di, z[q * KW] = zi, sn[q * KW] = sni, cs[q * KW] = csi, row[q * KW] = ri;
+        ws.fix_lo[l] = std::min(ws.fix_lo[l], q), ws.fix_hi[l] = std::max(ws.fix_hi[l], i);
+    };
+    // Lanes with every point usable: only the points that move (d is nearly sorted already,
+    // rows ascend in tilt).
+    unsigned sorted_lanes = ~bits(unusable);
+    for (int j = 1; j < nt; ++j) {
+        for (unsigned m = ws.moved[j] & sorted_lanes; m != 0; m &= m - 1)
+            insert(__builtin_ctz(m), j);
+    }
+    // The others: their usable points first (in tilt order), then the rest with zeros.
     for (int l = 0; l < KW; ++l) {
-        if (!bad[l]) continue;
-        // The lane's points, KW apart.
-        double* d = reinterpret_cast<double*>(ws.d) + l;
-        double* z = reinterpret_cast<double*>(ws.z) + l;
-        double* sn = reinterpret_cast<double*>(ws.sn) + l;
-        double* cs = reinterpret_cast<double*>(ws.cs) + l;
+        if (!unusable[l]) continue;
+        double *d = d0 + l, *z = z0 + l, *sn = sn0 + l, *cs = cs0 + l;
         int* row = ws.row.data() + l;
         int m = 0;
-        bool all_ok = l < n_live;
-        for (int j = 0; j < nt && all_ok; ++j) all_ok = ws.ok[j][l] != 0;
-        if (all_ok) {
-            m = nt;
-        } else {
-            // The usable points first (in tilt order), then the rest with zeros.
-            for (int j = 0; j < nt; ++j) {
-                if (l >= n_live || !ws.ok[j][l]) continue;
-                ws.td[m] = d[j * KW], ws.tz[m] = z[j * KW], ws.tsn[m] = sn[j * KW];
-                ws.tcs[m] = cs[j * KW], ws.trow[m++] = j;
-            }
-            int tail = m;
-            for (int j = 0; j < nt; ++j) {
-                if (l < n_live && ws.ok[j][l]) continue;
-                ws.td[tail] = ws.tz[tail] = ws.tsn[tail] = ws.tcs[tail] = 0.0;
-                ws.trow[tail++] = j;
-            }
-            for (int i = 0; i < nt; ++i) {
-                d[i * KW] = ws.td[i], z[i * KW] = ws.tz[i], sn[i * KW] = ws.tsn[i];
-                cs[i * KW] = ws.tcs[i], row[i * KW] = ws.trow[i];
-            }
+        for (int j = 0; j < nt; ++j) {
+            if (l >= n_live || !ws.ok[j][l]) continue;
+            ws.td[m] = d[j * KW], ws.tz[m] = z[j * KW], ws.tsn[m] = sn[j * KW];
+            ws.tcs[m] = cs[j * KW], ws.trow[m++] = j;
         }
-        // Rows ascend in tilt, so d is nearly sorted already: a stable insertion sort.
+        int tail = m;
+        for (int j = 0; j < nt; ++j) {
+            if (l < n_live && ws.ok[j][l]) continue;
+            ws.td[tail] = ws.tz[tail] = ws.tsn[tail] = ws.tcs[tail] = 0.0;
+            ws.trow[tail++] = j;
+        }
+        for (int i = 0; i < nt; ++i) {
+            d[i * KW] = ws.td[i], z[i * KW] = ws.tz[i], sn[i * KW] = ws.tsn[i];
+            cs[i * KW] = ws.tcs[i], row[i * KW] = ws.trow[i];
+        }
         for (int i = 1; i < m; ++i) {
-            const double di = d[i * KW];
-            if (!(d[(i - 1) * KW] > di)) continue;
-            const double zi = z[i * KW], sni = sn[i * KW], csi = cs[i * KW];
-            const int ri = row[i * KW];
-            int q = i;
-            for (; q > 0 && d[(q - 1) * KW] > di; --q) {
-                d[q * KW] = d[(q - 1) * KW], z[q * KW] = z[(q - 1) * KW];
-                sn[q * KW] = sn[(q - 1) * KW], cs[q * KW] = cs[(q - 1) * KW];
-                row[q * KW] = row[(q - 1) * KW];
-            }
-            d[q * KW] = di, z[q * KW] = zi, sn[q * KW] = sni, cs[q * KW] = csi, row[q * KW] = ri;
+            if (d[(i - 1) * KW] > d[i * KW]) insert(l, i);
         }
+        ws.fix_lo[l] = 0, ws.fix_hi[l] = nt - 1;
         n[l] = m;
     }
     return n;
@@ -350,13 +381,18 @@ inline void slope_pans(const SlopeContext& c, int k0, int k1, SlopeMap& out) {
             vd tt = nan;
             if (any_sloped) {
                 const vm has = sloped_v & used & (run >= min_run);
-                tt = has ? vatan(ws.z[j] / run) : nan;
+                tt = has ? vatan_ratio(ws.z[j], run) : nan;
             }
-            if (!permuted) {
-                std::memcpy(tilt_theta + j * np + k, &tt, sizeof(double) * n_live);
-            } else {
-                for (int l = 0; l < n_live; ++l)
-                    tilt_theta[ws.row[j * KW + l] * np + k + l] = tt[l];
+            ws.tt[j] = tt;
+            store(tilt_theta + j * np + k, tt, n_live);
+        }
+        // Points that left their row: their slope goes to their own row.
+        if (permuted) {
+            for (int l = 0; l < n_live; ++l) {
+                for (int i = ws.fix_lo[l]; i <= ws.fix_hi[l]; ++i) {
+                    const int r = ws.row[i * KW + l];
+                    if (r != i) tilt_theta[r * np + k + l] = ws.tt[i][l];
+                }
             }
         }
         for (int l = 0; l < n_live; ++l) {
