@@ -107,6 +107,26 @@ class ExplorerConfig(_Strict):
     detour_clearance_m: float = Field(
         0.08, ge=0, description="a detour keeps half the robot's width plus this from obstacles"
     )
+    openings: bool = Field(
+        True,
+        description="beyond the thesis: find openings (doors) in each bubble; a direction into "
+        "one aims through its middle, one the thesis' rules miss is added, and a move along "
+        "another direction stops abeam of the nearest opening ahead (False: the thesis' "
+        "directions only)",
+    )
+    opening_clearance_m: float = Field(
+        0.1, ge=0, description="an opening needs the robot's width plus this on each side"
+    )
+    opening_max_m: float = Field(2.5, gt=0, description="wider gaps are open space, not doors")
+    abeam_stretch: float = Field(
+        1.5, ge=1, description="a move may stretch to this x step_m to stop abeam of an opening"
+    )
+    relocalize: bool = Field(
+        False,
+        description="a back-track that arrives at its node sets the position estimate to the "
+        "node's (the thesis' topological assumption, 3.2.2); False keeps the corrected "
+        "estimate, which knows how far from the node the robot really stopped",
+    )
     pose_correction: Literal["none", "align"] = "align"
     max_moves: int = Field(400, ge=1)
     min_utility: float = Field(0.0, ge=0, description="candidates below are ignored")

@@ -232,6 +232,14 @@ def obstacle_mask(obs: Observation, config: ExploreConfig) -> np.ndarray:
     ``max_step_height_m`` above the robot's ground while nearer than 2 m. NaN and +inf cells
     are never obstacles."""
     robot = config.robot
+    key = ("mask", robot.max_step_height_m, robot.max_slope_deg)
+    cache = obs.__dict__.setdefault("_cache", {})
+    if key not in cache:
+        cache[key] = _obstacle_mask(obs, robot)
+    return cache[key]
+
+
+def _obstacle_mask(obs: Observation, robot) -> np.ndarray:
     r = obs.ranges
     finite = np.isfinite(r)
     tilt = np.broadcast_to(obs.tilts[:, None], r.shape)
@@ -253,45 +261,146 @@ def obstacle_mask(obs: Observation, config: ExploreConfig) -> np.ndarray:
     return obst
 
 
+def obstacle_profile(obs: Observation, config: ExploreConfig, obstacles=None) -> np.ndarray:
+    """(n_pan,) horizontal distance to the nearest obstacle return (:func:`obstacle_mask`) of
+    each pan column; +inf where a column has none. Along a ray the nearest return is also the
+    nearest ahead and to the side of any direction, so it is all :func:`free_range` needs."""
+    robot = config.robot
+    cache = obs.__dict__.setdefault("_cache", {})
+    mask = cache.get(("mask", robot.max_step_height_m, robot.max_slope_deg))
+    if obstacles is None or obstacles is mask:  # the bubble's own mask: computed once
+        key = ("profile", robot.max_step_height_m, robot.max_slope_deg)
+        if key not in cache:
+            cache[key] = _profile(obs, obstacle_mask(obs, config))
+        return cache[key]
+    return _profile(obs, obstacles)
+
+
+def _profile(obs: Observation, obstacles) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        dh = np.where(obstacles, obs.ranges * np.cos(obs.tilts[:, None]), np.inf)
+    return dh.min(axis=0) if dh.shape[0] else np.full(obs.pans.size, np.inf)
+
+
 def free_range(obs: Observation, pan: float, config: ExploreConfig, obstacles=None) -> float:
     """Horizontal free distance along ``pan`` (robot frame): the nearest obstacle return (see
     :func:`obstacle_mask`) in a corridor of the robot's width. +inf when the corridor is clear
     as far as the bubble sees."""
-    robot = config.robot
-    r = obs.ranges
-    obst = obstacle_mask(obs, config) if obstacles is None else obstacles
-    if not obst.any():
-        return math.inf
-    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)[obst]
-    pan_g = np.broadcast_to(obs.pans[None, :], r.shape)[obst]
-    dh = r[obst] * np.cos(tilt)
-    fwd = dh * np.cos(pan_g - pan)
-    lat = dh * np.sin(pan_g - pan)
-    sel = (fwd > 0.05) & (np.abs(lat) < 0.5 * robot.width_m)
-    if not sel.any():
-        return math.inf
-    return float(fwd[sel].min())
+    return float(free_ranges(obs, [pan], config, obstacles)[0])
 
 
 def free_ranges(obs: Observation, pans, config: ExploreConfig, obstacles=None) -> np.ndarray:
     """:func:`free_range` for many pans at once (robot frame, rad): one value per pan."""
     pans = np.asarray(pans, dtype=np.float64).reshape(-1)
-    obst = obstacle_mask(obs, config) if obstacles is None else obstacles
+    d = obstacle_profile(obs, config, obstacles)
+    keep = np.isfinite(d)
     out = np.full(pans.size, math.inf)
-    if not obst.any():
+    if not keep.any():
         return out
-    r = obs.ranges
-    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)[obst]
-    pan_g = np.broadcast_to(obs.pans[None, :], r.shape)[obst]
-    dh = r[obst] * np.cos(tilt)
-    x, y = dh * np.cos(pan_g), dh * np.sin(pan_g)
-    for k, p in enumerate(pans):
-        c, s = math.cos(p), math.sin(p)
-        fwd = x * c + y * s
-        sel = (fwd > 0.05) & (np.abs(y * c - x * s) < 0.5 * config.robot.width_m)
-        if sel.any():
-            out[k] = float(fwd[sel].min())
+    d, pg = d[keep], obs.pans[keep]
+    delta = pg[None, :] - pans[:, None]
+    fwd = d * np.cos(delta)
+    sel = (fwd > 0.05) & (np.abs(d * np.sin(delta)) < 0.5 * config.robot.width_m)
+    fwd = np.where(sel, fwd, np.inf)
+    return fwd.min(axis=1)
+
+
+@dataclass
+class Opening:
+    """A gap in the obstacles round a bubble (a door), robot frame: flank points, width, the
+    pans it spans, and the straight move through it (``pan``, ``length``)."""
+
+    left: np.ndarray
+    right: np.ndarray
+    width: float
+    pans: tuple  # (first, last) pan of the gap, rad
+    extent: float  # its pan extension nu, rad
+    depth: float  # median range seen through it, m
+    mid: np.ndarray
+    pan: float = 0.0  # bearing of the move through it
+    length: float = 0.0  # its length: past the gap far enough to cross it steeply enough
+    cross: float = 0.0  # distance along that move to the gap's line
+
+
+def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> list:
+    """Openings in the bubble (beyond the thesis): along the pans, the nearest obstacle return
+    (:func:`obstacle_mask`) jumps away by more than 0.5 m and back; the two flank points are
+    the gap's edges. A gap is an opening when its width lies between the robot's width plus
+    twice ``opening_clearance_m`` and ``opening_max_m``, nothing stands in it and something is
+    seen beyond it. The move through it aims at a point past its middle, as far past as makes
+    the crossing steep enough that the gap's width seen along the move, ``w sin(theta)``, keeps
+    the clearance (a door seen obliquely is crossed beyond, not at, its frame)."""
+    ex = config.explorer
+    min_w = config.robot.width_m + 2.0 * ex.opening_clearance_m
+    obst = obstacle_mask(obs, config) if obstacles is None else obstacles
+    n = obs.pans.size
+    if n < 8 or not obst.any():
+        return []
+    dh = obstacle_profile(obs, config, obstacles)
+    pans = obs.pans
+    step = float(np.median(np.diff(pans))) if n > 1 else 0.0
+    circular = (pans[-1] - pans[0]) + 1.5 * step >= 2 * math.pi
+    order = np.arange(n)
+    jump = 0.5
+    nxt = np.roll(order, -1)
+    with np.errstate(invalid="ignore"):
+        rise = np.isfinite(dh) & (dh[nxt] - dh > jump)
+        fall = np.isfinite(dh[nxt]) & (dh - dh[nxt] > jump)
+    if not circular:
+        rise[-1] = fall[-1] = False
+    falls = np.nonzero(fall)[0]
+    if falls.size == 0:
+        return []
+    out = []
+    for k in np.nonzero(rise)[0]:
+        after = (falls - k) % n if circular else falls - k
+        for j in falls[np.argsort(after)]:  # the first fall that closes a valid gap
+            m = int((j - k) % n) if circular else int(j - k)
+            if m <= 0:
+                continue
+            if m > n // 2:
+                break
+            o = _opening(obs, dh, int(k), int(j), n, step, min_w, ex.opening_max_m)
+            if o is not None:
+                out.append(o)
+                break
     return out
+
+
+def _opening(obs, dh, k, j, n, step, min_w, max_w):
+    """The gap between flank pans k and j + 1 (see :func:`find_openings`), or None."""
+    pans = obs.pans
+    run = np.arange(k + 1, j + 1 if j >= k else j + 1 + n) % n
+    jr = (j + 1) % n
+    pl = np.array([dh[k] * math.cos(pans[k]), dh[k] * math.sin(pans[k])])
+    pr = np.array([dh[jr] * math.cos(pans[jr]), dh[jr] * math.sin(pans[jr])])
+    w = float(np.hypot(*(pr - pl)))
+    if not (min_w <= w <= max_w):
+        return None
+    t = (pr - pl) / w
+    nrm = np.array([-t[1], t[0]])
+    mid = 0.5 * (pl + pr)
+    h = float(nrm @ mid)
+    if h < 0:
+        nrm, h = -nrm, -h
+    if h < 0.05:
+        return None
+    # each ray of the gap meets the gap's line at h / (n . u): nothing nearer, some beyond
+    un = nrm[0] * np.cos(pans[run]) + nrm[1] * np.sin(pans[run])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        line = np.where(un > 1e-6, h / un, np.inf)
+    d = dh[run]
+    if np.any(d < line - 0.05) or np.mean(d > line + 0.3) < 0.8:
+        return None
+    q = min(min_w / w, 0.95)
+    lat = abs(float(t @ mid))
+    past = max(1.0, lat * q / math.sqrt(1.0 - q * q) - h)
+    tgt = mid + past * nrm
+    depth = float(np.median(np.minimum(d, obs.max_range)))
+    dist = float(np.hypot(*tgt))
+    cross = h * dist / float(nrm @ tgt)
+    return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,
+                   depth, mid, float(math.atan2(tgt[1], tgt[0])), dist, cross)  # fmt: skip
 
 
 def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | None:
@@ -408,6 +517,8 @@ class Explorer:
         # a back-track blocked on its way to ``target``: {"target", "goal", "from", "detour"}
         self._blocked: dict | None = None
         self._tries: dict = {}  # "a-b" (edge attempted) -> blocked back-tracks so far
+        if self.config.explorer.detour_tries > 0:
+            import scipy.sparse.csgraph  # noqa: F401  (the detour's planner; imported once here)
         self._last_obs: Observation | None = None
 
     # building places
@@ -427,22 +538,27 @@ class Explorer:
         desc = quantize_descriptor(descriptor)
         cands = []
         if self.directions is not None:
+            ex = cfg.explorer
             obst = obstacle_mask(obs, cfg)
-            for pan, util in self.directions(obs):
-                if util < cfg.explorer.min_utility:
+            found = [(float(p), float(u), None) for p, u in self.directions(obs)]
+            if ex.openings and ex.cap_by_free_range:
+                found = self._with_openings(obs, found, obst)
+            for pan, util, length in found:
+                if util < ex.min_utility:
                     continue
-                fr = free_range(obs, pan, cfg, obst) if cfg.explorer.cap_by_free_range else math.inf
+                fr = free_range(obs, pan, cfg, obst) if ex.cap_by_free_range else math.inf
                 heading = wrap_angle(self.pose[2] + pan)
                 if self.reach_limit is not None:
                     # the world's edge (a data set's served area) counts as an obstacle
-                    lim = float(self.reach_limit(self.pose[:2], heading, cfg.explorer.step_m))
-                    fr = min(fr, lim + cfg.explorer.margin_m)
+                    lim = float(self.reach_limit(self.pose[:2], heading, ex.step_m))
+                    fr = min(fr, lim + ex.margin_m)
                 cands.append(
                     Candidate(
                         heading=heading,
                         utility=float(util),
                         free_range=fr,
                         pan=float(pan),
+                        length=length,
                     )
                 )
         slope = {}
@@ -464,6 +580,55 @@ class Explorer:
             robot=self.robot_id,
         )
         return i
+
+    def _with_openings(self, obs: Observation, found: list, obst) -> list:
+        """The directions with the bubble's openings (:func:`find_openings`): a direction that
+        points into an opening the robot can cross (its corridor clear until past the gap's
+        line) aims through the opening's middle instead; an opening no direction points into
+        becomes a direction of utility nu rho (3.3, its pan extension times the range seen
+        through it); any other direction stops abeam of the nearest opening ahead when that
+        is between 1.05 tau_p and ``abeam_stretch`` steps away (from there it is crossed
+        square on)."""
+        ex = self.config.explorer
+        opens = find_openings(obs, self.config, obst)
+        if not opens:
+            return found
+        far = ex.abeam_stretch * ex.step_m
+        near = 1.05 * self.map.tau_p
+        passable = []
+        for o in opens:
+            fr = free_range(obs, o.pan, self.config, obst)
+            if o.cross <= far and fr - ex.margin_m >= o.cross + 0.3:
+                passable.append((o, min(o.length, fr - ex.margin_m, far)))
+
+        def inside(pan, o):
+            a, b = o.pans
+            return wrap_angle(pan - a) >= -1e-9 and wrap_angle(pan - a) <= wrap_angle(b - a) + 1e-9
+
+        out, used = [], set()
+        for pan, util, length in found:
+            fr = free_range(obs, pan, self.config, obst)
+            hit = [k for k, (o, _) in enumerate(passable) if inside(pan, o)]
+            used.update(hit)
+            # re-aimed only when the direction itself would not get through the opening
+            blocked = [k for k in hit if fr - ex.margin_m < passable[k][0].cross + 0.3]
+            if blocked:
+                o, length = passable[blocked[0]]
+                out.append((o.pan, util, length))
+                continue
+            u = np.array([math.cos(pan), math.sin(pan)])
+            stops = []
+            for o in opens:  # openings in a wall along the move: stop abeam of them
+                s_, lat = float(o.mid @ u), abs(float(o.mid[0] * u[1] - o.mid[1] * u[0]))
+                along = abs(float((o.right - o.left) @ u)) / o.width
+                if near <= s_ <= min(far, fr - ex.margin_m) and 0.5 <= lat <= 4.0 and along > 0.85:
+                    stops.append(s_)
+            out.append((pan, util, min(stops) if stops else length))
+        for k, (o, length) in enumerate(passable):
+            if k in used or any(abs(wrap_angle(o.pan - p)) < math.radians(15) for p, _, _ in out):
+                continue
+            out.append((o.pan, o.extent * o.depth, length))
+        return out
 
     def start(self, obs: Observation) -> int:
         """The first place: the mother node."""
@@ -565,14 +730,24 @@ class Explorer:
             if k is None:
                 break
             cand = p.candidates[k]
-            d = min(ex.step_m, cand.free_range - ex.margin_m)
+            d = cand.move_length(ex.step_m, ex.margin_m)
+            heading = cand.heading
+            shortest = max(ex.min_step_m, 1.05 * self.map.tau_p)
+            if d >= shortest and self._last_obs is not None and ex.cap_by_free_range:
+                off = float(np.hypot(*(self.pose[:2] - p.c)))
+                if off > 0.2:  # back at the place but not on it: aim at the same target
+                    v = p.c + d * np.array([math.cos(heading), math.sin(heading)]) - self.pose[:2]
+                    heading = float(math.atan2(v[1], v[0]))
+                    pan = wrap_angle(heading - self.pose[2])
+                    fr = free_range(self._last_obs, pan, self.config)
+                    d = min(float(np.hypot(*v)), fr - ex.margin_m)
             # a move shorter than tau_p would land on this very node (3.15)
-            if d < max(ex.min_step_m, 1.05 * self.map.tau_p):
+            if d < shortest:
                 cand.status = Status.FAILED
                 continue
             cand.status = Status.TAKEN
             self._blocked = None  # exploring from here: a blocked back-track is planned anew
-            return Action("explore", i, cand.heading, float(d), candidate=k)
+            return Action("explore", i, heading, float(d), candidate=k)
         # global step: back-track
         act = self._retry_blocked()
         if act is not None:
@@ -597,14 +772,25 @@ class Explorer:
                     continue
             nxt = path[1]
             d = self.map.place(nxt).c - self.pose[:2]
-            return Action(
-                "backtrack",
-                i,
-                float(math.atan2(d[1], d[0])),
-                float(np.hypot(*d)),
-                target=int(nxt),
-                goal=int(goal),
-            )
+            bearing, dist = float(math.atan2(d[1], d[0])), float(np.hypot(*d))
+            if ex.detour_tries > 0 and not self._clear_to(bearing, dist):
+                # the bubble shows the straight line blocked: detour before bumping into it
+                self._blocked = {"target": int(nxt), "goal": int(goal), "from": int(i),
+                                 "detour": True}  # fmt: skip
+                act = self._retry_blocked()
+                if act is not None:
+                    return act
+                continue
+            return Action("backtrack", i, bearing, dist, target=int(nxt), goal=int(goal))
+
+    def _clear_to(self, bearing: float, dist: float) -> bool:
+        """Whether the current bubble shows the robot's corridor along ``bearing`` free up to
+        ``dist`` (less half of tau_p: the target place itself may stand near an obstacle)."""
+        obs = self._last_obs
+        if obs is None or not self.config.explorer.cap_by_free_range:
+            return True
+        fr = free_range(obs, wrap_angle(bearing - self.pose[2]), self.config)
+        return fr >= dist - 0.5 * self.map.tau_p
 
     def _retry_blocked(self) -> Action | None:
         """A back-track that was blocked on its way to a node: first a detour (a short move along
@@ -621,14 +807,8 @@ class Explorer:
             return None
         d = self.map.place(tgt).c - self.pose[:2]
         bearing, dist = float(math.atan2(d[1], d[0])), float(np.hypot(*d))
-        if not b["detour"]:
-            ex = self.config.explorer
-            obs = self._last_obs
-            ahead = math.inf
-            if obs is not None:
-                ahead = free_range(obs, wrap_angle(bearing - self.pose[2]), self.config)
-            if ahead - ex.margin_m >= min(dist, ex.step_m):  # the bubble shows the way clear
-                return Action("backtrack", i, bearing, dist, target=int(tgt), goal=b["goal"])
+        if not b["detour"] and self._clear_to(bearing, dist):
+            return Action("backtrack", i, bearing, dist, target=int(tgt), goal=b["goal"])
         key = f"{min(b['from'], tgt)}-{max(b['from'], tgt)}"
         self._tries[key] = self._tries.get(key, 0) + 1
         heading, length = (None, None)
@@ -644,11 +824,13 @@ class Explorer:
         """(map heading, length) of a detour toward the blocked target: the first straight leg
         (at most ``detour_m``) of the shortest way toward it through the current bubble's free
         space (obstacle returns, see :func:`obstacle_mask`, grown by half the robot's width
-        plus ``detour_clearance_m``; a 0.1 m grid of at most 8 m around the robot, nothing
+        plus ``detour_clearance_m``; a 0.1 m grid of at most 4 m around the robot, nothing
         stored), to the target or to the reachable cell nearest to it. The leg goes to the
         farthest point of that way in straight sight, so it aims through the middle of a door
         rather than at its frame. (None, None) when no leg of ``min_step_m`` is free."""
         from scipy import ndimage
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
 
         ex = self.config.explorer
         obs = self._last_obs
@@ -658,59 +840,59 @@ class Explorer:
         rel = wrap_angle(bearing - self.pose[2])  # target in the robot frame
         tx, ty = dist * math.cos(rel), dist * math.sin(rel)
         cell = 0.1
-        half = min(max(dist + 1.0, 3.0), 8.0)
+        half = min(max(dist + 1.0, 3.0), 4.0)
         n = int(round(2 * half / cell)) + 1
         c0 = n // 2
         occ = np.zeros((n, n), dtype=bool)
         r = obs.ranges[obst]
-        t = np.broadcast_to(obs.tilts[:, None], obs.ranges.shape)[obst]
+        dh = r * np.cos(np.broadcast_to(obs.tilts[:, None], obs.ranges.shape)[obst])
         pg = np.broadcast_to(obs.pans[None, :], obs.ranges.shape)[obst]
-        dh = r * np.cos(t)
         ix = np.round(dh * np.cos(pg) / cell).astype(int) + c0
         iy = np.round(dh * np.sin(pg) / cell).astype(int) + c0
         keep = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
         occ[ix[keep], iy[keep]] = True
         clear = ndimage.distance_transform_edt(~occ) * cell
-        free = clear > 0.5 * self.config.robot.width_m + ex.detour_clearance_m
-        yy, xx = np.meshgrid(np.arange(n), np.arange(n))
+        half_w = 0.5 * self.config.robot.width_m
+        free = clear > half_w + ex.detour_clearance_m
+        xx, yy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
         free |= (np.hypot(xx - c0, yy - c0) * cell <= 0.3) & (clear > 0.15)  # the robot's spot
-        # wavefront from the robot (8-connected): layer k = cells k steps away
-        layer = np.full((n, n), -1, dtype=np.int32)
-        layer[c0, c0] = 0
-        front = np.zeros((n, n), dtype=bool)
-        front[c0, c0] = True
-        k, st = 0, np.ones((3, 3), dtype=bool)
-        while front.any():
-            k += 1
-            front = ndimage.binary_dilation(front, st) & free & (layer < 0)
-            layer[front] = k
-        reach = layer >= 0
+        # shortest ways from the robot over the free cells (8-connected)
+        idx = np.full((n, n), -1, dtype=np.int64)
+        idx[free] = np.arange(int(free.sum()))
+        rows, cols, w = [], [], []
+        for du, dv in ((1, 0), (0, 1), (1, 1), (1, -1)):
+            a = idx[max(0, -du) : n - max(0, du), max(0, -dv) : n - max(0, dv)]
+            b = idx[max(0, du) : n + min(0, du) or None, max(0, dv) : n + min(0, dv) or None]
+            both = (a >= 0) & (b >= 0)
+            rows.append(a[both])
+            cols.append(b[both])
+            w.append(np.full(int(both.sum()), math.hypot(du, dv)))
+        m = int(free.sum())
+        g = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(m, m)).tocsr()  # fmt: skip
+        dist_c, pred = dijkstra(g, directed=False, indices=int(idx[c0, c0]),
+                                return_predecessors=True)  # fmt: skip
+        cx, cy = xx[free], yy[free]
+        reach = np.isfinite(dist_c)
         gx, gy = tx / cell + c0, ty / cell + c0
-        dgoal = np.where(reach, np.hypot(xx - gx, yy - gy), np.inf)
-        g = np.unravel_index(int(np.argmin(dgoal)), dgoal.shape)
-        path = [g]  # back down the layers to the robot
-        while layer[path[-1]] > 0:
-            a, b = path[-1]
-            want = layer[a, b] - 1
-            nb = [(a + u, b + v) for u in (-1, 0, 1) for v in (-1, 0, 1)
-                  if 0 <= a + u < n and 0 <= b + v < n and layer[a + u, b + v] == want]  # fmt: skip
-            path.append(min(nb, key=lambda q: math.hypot(q[0] - a, q[1] - b)))
-        path = path[::-1][1:]
-        sight = free | (clear > 0.5 * self.config.robot.width_m + 0.02)
-        best = None
-        for a, b in path:
-            px, py = (a - c0) * cell, (b - c0) * cell
+        dgoal = np.where(reach, np.hypot(cx - gx, cy - gy), np.inf)
+        k = int(np.argmin(dgoal))
+        path = []
+        while k >= 0 and k != idx[c0, c0]:
+            path.append(k)
+            k = int(pred[k])
+        sight = free | (clear > half_w + 0.02)
+        for k in path:  # from the far end: the farthest point in straight sight, in reach
+            px, py = (cx[k] - c0) * cell, (cy[k] - c0) * cell
             d = math.hypot(px, py)
-            if d > ex.detour_m:
-                break
-            m = max(2, int(d / (0.5 * cell)))
-            sx = np.round(np.linspace(0, px, m) / cell).astype(int) + c0
-            sy = np.round(np.linspace(0, py, m) / cell).astype(int) + c0
+            if d > ex.detour_m or d < ex.min_step_m:
+                continue
+            q = max(2, int(d / (0.5 * cell)))
+            sx = np.round(np.linspace(0, px, q) / cell).astype(int) + c0
+            sy = np.round(np.linspace(0, py, q) / cell).astype(int) + c0
             if sight[sx, sy].all():
-                best = (px, py, d)
-        if best is None or best[2] < ex.min_step_m:
-            return None, None
-        return wrap_angle(self.pose[2] + math.atan2(best[1], best[0])), float(best[2])
+                return wrap_angle(self.pose[2] + math.atan2(py, px)), float(d)
+        return None, None
 
     def _give_up_edge(self, a: int, b: int) -> None:
         """Mark the edge a-b (and the one from the current node, if any) failed: the back-track
@@ -903,7 +1085,8 @@ class Explorer:
             reach = (2.0 if ok and not act.detour else 1.0) * self.map.tau_p
             if np.hypot(*(self.pose[:2] - tgt.c)) <= reach:
                 tgt.visits += 1
-                self.pose[:2] = tgt.c  # re-localize on the known place
+                if self.config.explorer.relocalize:
+                    self.pose[:2] = tgt.c  # re-localize on the known place
                 return act.target
         a = self.map.assign(self.pose, desc)
         self.closures.append(

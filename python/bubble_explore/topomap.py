@@ -54,9 +54,16 @@ class Candidate:
     pan: float = 0.0  # direction in the bubble's own frame, rad
     status: Status = Status.UNEXPLORED
     target: int | None = None  # the node it led to or was pruned to
+    length: float | None = None  # preferred move (abeam of an opening, through one), m
+
+    def move_length(self, step: float, margin: float = 0.0) -> float:
+        """How far a move along it goes: ``length`` (else ``step``), capped by the free range
+        less ``margin``."""
+        want = step if self.length is None else self.length
+        return min(want, max(self.free_range - margin, 0.0))
 
     def to_json(self) -> dict:
-        return {
+        d = {
             "heading": self.heading,
             "utility": self.utility,
             "free_range": None if math.isinf(self.free_range) else self.free_range,
@@ -64,6 +71,9 @@ class Candidate:
             "status": self.status.value,
             "target": self.target,
         }
+        if self.length is not None:
+            d["length"] = self.length
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> Candidate:
@@ -75,6 +85,7 @@ class Candidate:
             pan=float(d.get("pan", 0.0)),
             status=Status(d["status"]),
             target=d.get("target"),
+            length=None if d.get("length") is None else float(d["length"]),
         )
 
 
@@ -103,10 +114,11 @@ class Place:
 
     def nbytes(self, footprint: bool = True) -> int:
         """Memory the place needs in the packed map (:meth:`TopoMap.pack`), bytes: pose as 3
-        float32, each candidate as heading, utility, free range (float32), status (uint8) and
-        owner node (uint16), the descriptor and slope arrays as stored (the descriptor as
-        uint8, :func:`quantize_descriptor`), full ranges only with ``keep_bubbles``; the
-        ground ring kept for the coverage metric counts only with ``footprint``."""
+        float32, each candidate as heading, utility, free range (float32), move length
+        (float16), status (uint8) and owner node (uint16), the descriptor and slope arrays as
+        stored (the descriptor as uint8, :func:`quantize_descriptor`), full ranges only with
+        ``keep_bubbles``; the ground ring kept for the coverage metric counts only with
+        ``footprint``."""
         n = 3 * 4 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
         arrs = (self.descriptor, self.seen_ring, self.ranges, self.footprint if footprint else None)
         for arr in arrs:
@@ -157,7 +169,7 @@ DESCRIPTOR_Q_SCALE = 0.05
 DESCRIPTOR_LOG_MAX = math.log1p(100.0 / DESCRIPTOR_Q_SCALE)
 CANDIDATE_DTYPE = np.dtype(
     [("node", "<u2"), ("heading", "<f4"), ("utility", "<f4"), ("free_range", "<f4"),
-     ("status", "u1")]
+     ("length", "<f2"), ("status", "u1")]
 )  # fmt: skip
 EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f4"), ("flags", "u1")])
 STATUS_CODES = {"unexplored": 0, "taken": 1, "pruned": 2, "failed": 3}
@@ -336,7 +348,7 @@ class TopoMap:
     def predicted_target(self, i: int, k: int, step: float, margin: float = 0.0) -> np.ndarray:
         p = self.place(i)
         cand = p.candidates[k]
-        d = min(step, max(cand.free_range - margin, 0.0))
+        d = cand.move_length(step, margin)
         return p.c + d * np.array([math.cos(cand.heading), math.sin(cand.heading)])
 
     def prune(self, i: int, step: float, margin: float = 0.0) -> list:
@@ -405,7 +417,8 @@ class TopoMap:
         if kept, footprints if asked. Their total ``nbytes`` is :meth:`nbytes`."""
         ps = self.places()
         out = {"poses": np.array([p.pose for p in ps], dtype=np.float32).reshape(-1, 3)}
-        cands = [(p.id, c.heading, c.utility, c.free_range, STATUS_CODES[c.status.value])
+        cands = [(p.id, c.heading, c.utility, c.free_range,
+                  np.nan if c.length is None else c.length, STATUS_CODES[c.status.value])
                  for p in ps for c in p.candidates]  # fmt: skip
         out["candidates"] = np.array(cands, dtype=CANDIDATE_DTYPE)
         out["edges"] = np.array(
