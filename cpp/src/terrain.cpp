@@ -131,6 +131,19 @@ struct SlopeContext {
     int nt;
 };
 
+// What the lanes of elevation_rows read and write: per pan the levelled ray coefficients and
+// the slope (tan theta, lambda1, NaN for unknown), and the five output surfaces.
+struct ElevationContext {
+    const double* ranges;
+    std::ptrdiff_t stride;
+    bool identity;
+    const double *c1, *s1, *a0, *a1, *a2, *b0, *b1, *b2, *c2, *s2;
+    const double *tn, *lam, *unknown;
+    double h;
+    int np;
+    double *dc_x, *dc_y, *dc, *dz, *dz_measured;
+};
+
 }  // namespace
 
 #pragma GCC diagnostic push
@@ -236,92 +249,6 @@ ElevationMap elevation_map(const Bubble& bubble, const SlopeMap& slopes, double 
                          n_threads);
 }
 
-namespace {
-
-// elevation_row on four pans at a time (the same operations); returns how many pans were done.
-__attribute__((target("avx2"))) int elevation_row_wide(
-    bool level, const double* __restrict rho, int np, double h, double c2, double s2,
-    const GridTrig& t, const LevelRays& rays, int j, const double* __restrict tn,
-    const double* __restrict lam, const double* __restrict unknown, double* __restrict ox,
-    double* __restrict oy, double* __restrict oc, double* __restrict oz, double* __restrict om) {
-    const __m256d vc2 = _mm256_set1_pd(c2), vh = _mm256_set1_pd(h), zero = _mm256_setzero_pd();
-    const __m256d nan = _mm256_set1_pd(kNaN), inf = _mm256_set1_pd(kInf);
-    const double* p0 = level ? t.c1.data() : rays.a(0);
-    const double* p1 = level ? t.s1.data() : rays.a(1);
-    const double* p2 = level ? t.c1.data() : rays.a(2);
-    const __m256d b0 = _mm256_set1_pd(level ? 0.0 : rays.b(0)[j]);
-    const __m256d b1 = _mm256_set1_pd(level ? 0.0 : rays.b(1)[j]);
-    const __m256d b2 = _mm256_set1_pd(level ? 0.0 : rays.b(2)[j]);
-    int k = 0;
-    for (; k + 4 <= np; k += 4) {
-        const __m256d r0 = _mm256_loadu_pd(rho + k);
-        const __m256d ok =
-            _mm256_and_pd(_mm256_cmp_pd(r0, zero, _CMP_GE_OQ), _mm256_cmp_pd(r0, inf, _CMP_LT_OQ));
-        const __m256d r = _mm256_blendv_pd(nan, r0, ok);
-        __m256d vx, vy, vz, vc;
-        if (level) {
-            vx = _mm256_mul_pd(vc2, _mm256_loadu_pd(p0 + k));
-            vy = _mm256_mul_pd(vc2, _mm256_loadu_pd(p1 + k));
-            vz = _mm256_set1_pd(s2), vc = vc2;
-        } else {
-            vx = _mm256_add_pd(_mm256_mul_pd(vc2, _mm256_loadu_pd(p0 + k)), b0);
-            vy = _mm256_add_pd(_mm256_mul_pd(vc2, _mm256_loadu_pd(p1 + k)), b1);
-            vz = _mm256_add_pd(_mm256_mul_pd(vc2, _mm256_loadu_pd(p2 + k)), b2);
-            vc = _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(vx, vx), _mm256_mul_pd(vy, vy)));
-        }
-        _mm256_storeu_pd(ox + k, _mm256_mul_pd(r, vx));
-        _mm256_storeu_pd(oy + k, _mm256_mul_pd(r, vy));
-        const __m256d d = _mm256_mul_pd(r, vc);
-        _mm256_storeu_pd(oc + k, d);
-        _mm256_storeu_pd(om + k, _mm256_add_pd(vh, _mm256_mul_pd(r, vz)));
-        const __m256d run = _mm256_sub_pd(d, _mm256_loadu_pd(lam + k));
-        // std::max(run, 0): run where !(run < 0), so a NaN run stays NaN.
-        const __m256d pos = _mm256_blendv_pd(run, zero, _mm256_cmp_pd(run, zero, _CMP_LT_OQ));
-        const __m256d slope = _mm256_mul_pd(_mm256_loadu_pd(tn + k), pos);
-        _mm256_storeu_pd(oz + k, _mm256_add_pd(_mm256_add_pd(slope, _mm256_loadu_pd(unknown + k)),
-                                               _mm256_mul_pd(zero, r)));
-    }
-    return k;
-}
-
-// One tilt row of the local terrain map (2.22-2.26), branch-free over the pans.
-template <bool kLevel>
-void elevation_row(int k0, const double* __restrict rho, int np, double h, double c2, double s2,
-                   const GridTrig& t, const LevelRays& rays, int j, const double* __restrict tn,
-                   const double* __restrict lam, const double* __restrict unknown,
-                   double* __restrict ox, double* __restrict oy, double* __restrict oc,
-                   double* __restrict oz, double* __restrict om) {
-    const double* __restrict c1 = t.c1.data();
-    const double* __restrict s1 = t.s1.data();
-    const double *a0 = rays.a(0), *a1 = rays.a(1), *a2 = rays.a(2);
-    const double b0 = kLevel ? 0.0 : rays.b(0)[j], b1 = kLevel ? 0.0 : rays.b(1)[j];
-    const double b2 = kLevel ? 0.0 : rays.b(2)[j];
-    for (int k = k0; k < np; ++k) {
-        const double r0 = rho[k];
-        // NaN where the cell has no finite range (NaN, +inf, or negative).
-        const double r = (r0 >= 0.0) & (r0 < kInf) ? r0 : kNaN;
-        double vx, vy, vz, vc;
-        if (kLevel) {
-            vx = c2 * c1[k], vy = c2 * s1[k], vz = s2, vc = c2;
-        } else {
-            vx = c2 * a0[k] + b0, vy = c2 * a1[k] + b1, vz = c2 * a2[k] + b2;
-            vc = std::sqrt(vx * vx + vy * vy);
-        }
-        ox[k] = r * vx;  // 2.22, delta c along the (levelled) pan direction
-        oy[k] = r * vy;
-        const double d = r * vc;  // 2.23 / 2.25: lambda1 + lambda2 (+ lambda8) = rho cos f2
-        oc[k] = d;
-        om[k] = h + r * vz;
-        // 2.23-2.26: 0 before lambda1, tan(theta) times the run beyond it; 0 * r is NaN where
-        // the cell has no range.
-        const double run = d - lam[k];
-        const double slope = tn[k] * std::max(run, 0.0);
-        oz[k] = slope + unknown[k] + 0.0 * r;
-    }
-}
-
-}  // namespace
-
 ElevationMap elevation_map(const RangesRef& ranges, const BubbleGrid& grid, const SlopeMap& slopes,
                            double sensor_height, const Attitude& attitude, int n_threads) {
     check_inputs(ranges, grid, sensor_height);
@@ -349,28 +276,36 @@ ElevationMap elevation_map(const RangesRef& ranges, const BubbleGrid& grid, cons
         lam[k] = sloped ? slopes.lambda1[k] : kInf;
         unknown[k] = kind == SlopeKind::kUnknown ? kNaN : 0.0;
     }
+    const ElevationContext c{ranges.data(),
+                             ranges.outerStride(),
+                             rays.identity(),
+                             trig.c1.data(),
+                             trig.s1.data(),
+                             rays.a(0),
+                             rays.a(1),
+                             rays.a(2),
+                             rays.b(0),
+                             rays.b(1),
+                             rays.b(2),
+                             trig.c2.data(),
+                             trig.s2.data(),
+                             tn.data(),
+                             lam.data(),
+                             unknown.data(),
+                             h,
+                             np,
+                             m.dc_x.data(),
+                             m.dc_y.data(),
+                             m.dc.data(),
+                             m.dz.data(),
+                             m.dz_measured.data()};
+    // Four lanes where there is AVX2, even with AVX-512: the map is bound by its stores, and
+    // those of 64 bytes came out slower.
     parallel_chunks(nt, n_threads, [&](int j0, int j1) {
-        for (int j = j0; j < j1; ++j) {
-            const double* rho =
-                ranges.data() + static_cast<std::ptrdiff_t>(j) * ranges.outerStride();
-            auto row = [&](Surface& s) { return s.data() + static_cast<std::ptrdiff_t>(j) * np; };
-            const double c2 = trig.c2[j], s2 = trig.s2[j];
-            const bool level = rays.identity();
-            const int k0 =
-                cpu_has_avx2()
-                    ? elevation_row_wide(level, rho, np, h, c2, s2, trig, rays, j, tn.data(),
-                                         lam.data(), unknown.data(), row(m.dc_x), row(m.dc_y),
-                                         row(m.dc), row(m.dz), row(m.dz_measured))
-                    : 0;
-            if (level) {
-                elevation_row<true>(k0, rho, np, h, c2, s2, trig, rays, j, tn.data(), lam.data(),
-                                    unknown.data(), row(m.dc_x), row(m.dc_y), row(m.dc), row(m.dz),
-                                    row(m.dz_measured));
-            } else {
-                elevation_row<false>(k0, rho, np, h, c2, s2, trig, rays, j, tn.data(), lam.data(),
-                                     unknown.data(), row(m.dc_x), row(m.dc_y), row(m.dc), row(m.dz),
-                                     row(m.dz_measured));
-            }
+        if (cpu_has_avx2()) {
+            lanes4::elevation_rows(c, j0, j1);
+        } else {
+            lanes2::elevation_rows(c, j0, j1);
         }
     });
     return m;

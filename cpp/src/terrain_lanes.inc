@@ -15,23 +15,23 @@ typedef long long vm __attribute__((vector_size(KW * 8)));
 
 inline vd splat(double x) { return vd{} + x; }
 
+// Unaligned vectors of doubles (they alias doubles, not everything as memcpy does).
+typedef double vdu __attribute__((vector_size(KW * 8), aligned(8)));
+
+inline vd load(const double* p) { return *reinterpret_cast<const vdu*>(p); }
+inline void store(double* p, vd v) { *reinterpret_cast<vdu*>(p) = v; }
+
+// The first n <= KW values; the other lanes get fill.
 inline vd load(const double* p, int n, double fill) {
-    vd v;
-    if (n == KW) {
-        std::memcpy(&v, p, sizeof v);
-    } else {
-        v = splat(fill);
-        for (int l = 0; l < n; ++l) v[l] = p[l];
-    }
+    if (n == KW) return load(p);
+    vd v = splat(fill);
+    for (int l = 0; l < n; ++l) v[l] = p[l];
     return v;
 }
 
 inline void store(double* p, vd v, int n) {
-    if (n == KW) {
-        std::memcpy(p, &v, sizeof v);
-    } else {
-        for (int l = 0; l < n; ++l) p[l] = v[l];
-    }
+    if (n == KW) return store(p, v);
+    for (int l = 0; l < n; ++l) p[l] = v[l];
 }
 
 inline vd vsqrt(vd x) {
@@ -208,8 +208,9 @@ inline vd gather(const SlopeContext& c, int k, int n_live, Lanes& ws, bool* perm
         a0 = load(c.a0 + k, n_live, 0.0), a1 = load(c.a1 + k, n_live, 0.0);
         a2 = load(c.a2 + k, n_live, 0.0);
     }
-    vm unusable = vm{}, moved = vm{};
-    vd top = splat(-kInf);  // the largest d so far
+    // unusable: lanes with a point left out; gap: with a usable point after one left out.
+    vm unusable = vm{}, gap = vm{}, moved = vm{};
+    vd top = splat(-kInf), count = splat(0.0);  // the largest usable d so far, usable points
     for (int j = 0; j < nt; ++j) {
         const vd rho = load(c.ranges + static_cast<std::ptrdiff_t>(j) * c.stride + k, n_live, kNaN);
         vd sn, cs;
@@ -227,14 +228,23 @@ inline vd gather(const SlopeContext& c, int k, int n_live, Lanes& ws, bool* perm
         const vm ok = (rho > 0.0) & (rho < inf) & (sn < sin_max) & ~(d > max_d);
         ws.d[j] = d, ws.z[j] = c.h + rho * sn, ws.sn[j] = sn, ws.cs[j] = cs, ws.ok[j] = ok;
         // The points an insertion sort moves: those below an earlier one.
-        const vm m = d < top;
+        const vm m = ok & (d < top);
         ws.moved[j] = bits(m);
-        moved |= m, unusable |= ~ok;
-        top = d > top ? d : top;
+        moved |= m, gap |= unusable & ok, unusable |= ~ok;
+        top = ok & (d > top) ? d : top;
+        count += ok ? splat(1.0) : splat(0.0);
     }
     vd n = splat(nt);
     *permuted = any(moved | unusable);
     if (!*permuted) return n;
+    if (any(unusable)) {
+        // Where the unusable points are the last ones they stay there, as zeros.
+        n = count;
+        for (int j = 0; j < nt; ++j) {
+            const vm keep = (splat(j) < n) | gap;
+            ws.d[j] = keep ? ws.d[j] : splat(0.0), ws.z[j] = keep ? ws.z[j] : splat(0.0);
+        }
+    }
     for (int j = 0; j < nt; ++j) {
         for (int l = 0; l < KW; ++l) ws.row[j * KW + l] = j;
     }
@@ -259,16 +269,16 @@ inline vd gather(const SlopeContext& c, int k, int n_live, Lanes& ws, bool* perm
         d[q * KW] = di, z[q * KW] = zi, sn[q * KW] = sni, cs[q * KW] = csi, row[q * KW] = ri;
         ws.fix_lo[l] = std::min(ws.fix_lo[l], q), ws.fix_hi[l] = std::max(ws.fix_hi[l], i);
     };
-    // Lanes with every point usable: only the points that move (d is nearly sorted already,
-    // rows ascend in tilt).
-    unsigned sorted_lanes = ~bits(unusable);
+    // Lanes whose usable points come first: only the points that move (d is nearly sorted
+    // already, rows ascend in tilt).
+    const unsigned sorted_lanes = ~bits(gap);
     for (int j = 1; j < nt; ++j) {
         for (unsigned m = ws.moved[j] & sorted_lanes; m != 0; m &= m - 1)
             insert(__builtin_ctz(m), j);
     }
     // The others: their usable points first (in tilt order), then the rest with zeros.
     for (int l = 0; l < KW; ++l) {
-        if (!unusable[l]) continue;
+        if (!gap[l]) continue;
         double *d = d0 + l, *z = z0 + l, *sn = sn0 + l, *cs = cs0 + l;
         int* row = ws.row.data() + l;
         int m = 0;
@@ -398,5 +408,44 @@ inline void slope_pans(const SlopeContext& c, int k0, int k1, SlopeMap& out) {
         for (int l = 0; l < n_live; ++l) {
             if (n[l] >= mp) out.rms[k + l] = std::sqrt(sse[l] / n[l]);
         }
+    }
+}
+
+// Cells [k, k + n) of tilt row j of the local terrain map (2.22-2.26), n <= KW.
+__attribute__((always_inline)) inline void elevation_cells(const ElevationContext& c, int j, int k,
+                                                           int n) {
+    const vd zero = splat(0.0), inf = splat(kInf), nan = splat(kNaN);
+    const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(j) * c.np;
+    const double c2 = c.c2[j];
+    const vd r0 = load(c.ranges + static_cast<std::ptrdiff_t>(j) * c.stride + k, n, kNaN);
+    // NaN where the cell has no finite range (NaN, +inf, or negative).
+    const vd r = (r0 >= 0.0) & (r0 < inf) ? r0 : nan;
+    vd vx, vy, vz, vc;
+    if (c.identity) {
+        vx = c2 * load(c.c1 + k, n, 0.0), vy = c2 * load(c.s1 + k, n, 0.0);
+        vz = splat(c.s2[j]), vc = splat(c2);
+    } else {
+        vx = c2 * load(c.a0 + k, n, 0.0) + c.b0[j], vy = c2 * load(c.a1 + k, n, 0.0) + c.b1[j];
+        vz = c2 * load(c.a2 + k, n, 0.0) + c.b2[j];
+        vc = vsqrt(vx * vx + vy * vy);
+    }
+    store(c.dc_x + row + k, r * vx, n);  // 2.22, delta c along the (levelled) pan direction
+    store(c.dc_y + row + k, r * vy, n);
+    const vd d = r * vc;  // 2.23 / 2.25: lambda1 + lambda2 (+ lambda8) = rho cos f2
+    store(c.dc + row + k, d, n);
+    store(c.dz_measured + row + k, c.h + r * vz, n);
+    // 2.23-2.26: 0 before lambda1, tan(theta) times the run beyond it; 0 * r is NaN where the
+    // cell has no range.
+    const vd run = d - load(c.lam + k, n, 0.0);
+    const vd slope = load(c.tn + k, n, 0.0) * (run < 0.0 ? zero : run);
+    store(c.dz + row + k, slope + load(c.unknown + k, n, 0.0) + 0.0 * r, n);
+}
+
+// Tilt rows [j0, j1) of the local terrain map, KW pans at a time.
+inline void elevation_rows(const ElevationContext& c, int j0, int j1) {
+    for (int j = j0; j < j1; ++j) {
+        int k = 0;
+        for (; k + KW <= c.np; k += KW) elevation_cells(c, j, k, KW);
+        if (k < c.np) elevation_cells(c, j, k, c.np - k);
     }
 }
