@@ -179,6 +179,127 @@ TEST(SlopeMap, NoisyRampsStayWithinTargets) {
     }
 }
 
+TEST(SlopeMap, UnusableCellsAnywhereInAProfileAreLeftOut) {
+    // Noise-free ramp; per pan, cells without a usable range at the near end, in the middle, at
+    // the far end or not at all. The fit over the rest is still exact.
+    const BubbleGrid grid(37, -80.0 * kDeg, -1.0 * kDeg, 159);  // 37 pans: part-filled vectors
+    const TwoPlaneWorld w{11.44 * kDeg, 1.0, 0.0, 1.0};
+    Surface ranges = cast_bubble(w, grid, 0.5);
+    const Surface clean = ranges;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (int k = 0; k < grid.n_pan(); ++k) {
+        switch (k % 4) {
+            case 0:
+                ranges(0, k) = -1.0, ranges(1, k) = 0.0;
+                break;
+            case 1:
+                ranges(40, k) = nan, ranges(90, k) = kInf, ranges(91, k) = nan;
+                break;
+            case 2:
+                ranges.block(150, k, 9, 1).setConstant(kInf);
+                break;
+            default:
+                break;
+        }
+    }
+    const auto sm = bubble::slope_map(ranges, grid, 0.5);
+    int checked = 0;
+    for (int k = 0; k < grid.n_pan(); ++k) {
+        int usable = 0;
+        for (int j = 0; j < grid.n_tilt(); ++j) usable += ranges(j, k) > 0.0 && ranges(j, k) < kInf;
+        EXPECT_EQ(sm.n_points[k], usable) << "pan " << k;
+        const PanTruth t = pan_truth(w, grid, ranges, k);
+        if (t.on_slope < 6 || std::abs(t.theta) < bubble::SlopeOptions{}.min_slope) continue;
+        ++checked;
+        EXPECT_EQ(sm.kind[k], SlopeKind::kRamp) << "pan " << k;
+        EXPECT_NEAR(sm.theta[k], t.theta, 1e-9) << "pan " << k;
+        EXPECT_NEAR(sm.lambda1[k], t.lambda1, 1e-9 * t.lambda1) << "pan " << k;
+        for (int j = 0; j < grid.n_tilt(); ++j) {
+            const bool left_out = !(ranges(j, k) > 0.0 && ranges(j, k) < kInf);
+            if (left_out) EXPECT_TRUE(std::isnan(sm.tilt_theta(j, k))) << j << " " << k;
+            if (!std::isnan(sm.tilt_theta(j, k))) EXPECT_NEAR(sm.tilt_theta(j, k), t.theta, 1e-7);
+        }
+    }
+    EXPECT_GE(checked, 12);
+    // The same cells left out by NaN instead give the same map.
+    Surface as_nan = ranges;
+    for (int j = 0; j < grid.n_tilt(); ++j) {
+        for (int k = 0; k < grid.n_pan(); ++k) {
+            if (!(ranges(j, k) > 0.0 && ranges(j, k) < kInf)) as_nan(j, k) = nan;
+        }
+    }
+    const auto sm_nan = bubble::slope_map(as_nan, grid, 0.5);
+    for (int k = 0; k < grid.n_pan(); ++k) {
+        EXPECT_EQ(sm_nan.kind[k], sm.kind[k]);
+        EXPECT_TRUE(sm_nan.theta[k] == sm.theta[k] ||
+                    (std::isnan(sm_nan.theta[k]) && std::isnan(sm.theta[k])));
+    }
+    EXPECT_FALSE(clean.isApprox(ranges));
+}
+
+TEST(SlopeMap, PerTiltSlopesBelongToTheirOwnRows) {
+    // With noise the far points of a profile are out of order in d; each per-tilt slope (2.11)
+    // is still that of its own cell: atan(z / (d - lambda1)) of the cell's range.
+    const BubbleGrid grid(29, -40.0 * kDeg, -1.0 * kDeg, 100);
+    const TwoPlaneWorld w{8.58 * kDeg, 1.0, 0.5, 1.0};
+    const double h = 0.5;
+    const Surface ranges = cast_bubble(w, grid, h, 0.05, 11);
+    const auto sm = bubble::slope_map(ranges, grid, h);
+    int checked = 0, out_of_order = 0;
+    for (int k = 0; k < grid.n_pan(); ++k) {
+        for (int j = 1; j < grid.n_tilt(); ++j) {
+            out_of_order += ranges(j, k) * std::cos(grid.tilt(j)) <
+                            ranges(j - 1, k) * std::cos(grid.tilt(j - 1));
+        }
+        if (sm.kind[k] != SlopeKind::kRamp) continue;
+        for (int j = 0; j < grid.n_tilt(); ++j) {
+            const double d = ranges(j, k) * std::cos(grid.tilt(j));
+            const double z = h + ranges(j, k) * std::sin(grid.tilt(j));
+            const double run = d - sm.lambda1[k];
+            if (run < bubble::SlopeOptions{}.tilt_slope_min_run) {
+                EXPECT_TRUE(std::isnan(sm.tilt_theta(j, k))) << j << " " << k;
+                continue;
+            }
+            ++checked;
+            EXPECT_NEAR(sm.tilt_theta(j, k), std::atan(z / run), 1e-12) << j << " " << k;
+        }
+    }
+    EXPECT_GT(out_of_order, 50);
+    EXPECT_GT(checked, 500);
+}
+
+TEST(SlopeMap, EachPanIsFittedOnItsOwn) {
+    // A level sensor's profiles do not depend on the pan angle, so rotating the columns of the
+    // ranges rotates every output bit for bit, whichever pans a pan is computed beside.
+    const BubbleGrid grid(45, -60.0 * kDeg, -1.0 * kDeg, 60);
+    const TwoPlaneWorld w{8.58 * kDeg, 1.0, 1.0, -1.0};
+    Surface ranges = cast_bubble(w, grid, 0.5, 0.01, 3);
+    for (int k = 0; k < grid.n_pan(); k += 7) ranges(20 + k % 11, k) = kInf;
+    const auto sm = bubble::slope_map(ranges, grid, 0.5);
+    auto same = [](double a, double b) { return a == b || (std::isnan(a) && std::isnan(b)); };
+    for (int shift : {1, 3, 5, 8}) {
+        Surface rolled(ranges.rows(), ranges.cols());
+        for (int k = 0; k < grid.n_pan(); ++k)
+            rolled.col((k + shift) % grid.n_pan()) = ranges.col(k);
+        bubble::SlopeOptions opt;
+        opt.n_threads = 1 + shift % 3;
+        const auto r = bubble::slope_map(rolled, grid, 0.5, opt);
+        for (int k = 0; k < grid.n_pan(); ++k) {
+            const int q = (k + shift) % grid.n_pan();
+            EXPECT_EQ(r.kind[q], sm.kind[k]) << "pan " << k << " shift " << shift;
+            EXPECT_TRUE(same(r.theta[q], sm.theta[k])) << "pan " << k << " shift " << shift;
+            EXPECT_TRUE(same(r.lambda1[q], sm.lambda1[k])) << "pan " << k;
+            EXPECT_TRUE(same(r.rms[q], sm.rms[k])) << "pan " << k;
+            EXPECT_EQ(r.n_points[q], sm.n_points[k]);
+            for (int j = 0; j < grid.n_tilt(); ++j)
+                EXPECT_TRUE(same(r.tilt_theta(j, q), sm.tilt_theta(j, k))) << j << " " << k;
+        }
+    }
+    int sloped = 0;
+    for (int k = 0; k < grid.n_pan(); ++k) sloped += sm.kind[k] == SlopeKind::kIncline;
+    EXPECT_GT(sloped, 5);
+}
+
 TEST(SlopeMap, FlatGroundWithNoiseIsFlat) {
     const TwoPlaneWorld w{0.0, 1.0, 0.0, 1.0};
     const auto sm = bubble::slope_map(cast_bubble(w, kGrid, 0.5, 0.01, 7), kGrid, 0.5);
