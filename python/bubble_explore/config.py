@@ -107,6 +107,11 @@ class ExplorerConfig(_Strict):
     detour_clearance_m: float = Field(
         0.08, ge=0, description="a detour keeps half the robot's width plus this from obstacles"
     )
+    order: Literal["utility", "farthest"] = Field(
+        "utility",
+        description="which unexplored direction of a place is taken first: utility (thesis "
+        "3.3: nu rho); farthest: the longest free range (whole metres), then nu rho",
+    )
     openings: bool = Field(
         True,
         description="beyond the thesis: find openings (doors) in each bubble; a direction into "

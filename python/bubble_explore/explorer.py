@@ -55,7 +55,6 @@ from bubble_explore.topomap import (
     bubble_descriptor,
     quantize_descriptor,
     seen_ring,
-    seen_ring_polygon,
     wrap_angle,
 )
 
@@ -111,6 +110,7 @@ class Action:
     goal: int | None = None  # final node of the back-track
     point: tuple | None = None  # map-frame (x, y) target (goto)
     detour: bool = False  # a short side move around what blocked a back-track to ``target``
+    via: bool = False  # the first leg of an explore move (to a door's front); no place made
 
 
 class Backend(Protocol):
@@ -320,6 +320,8 @@ class Opening:
     pan: float = 0.0  # bearing of the move through it
     length: float = 0.0  # its length: past the gap far enough to cross it steeply enough
     cross: float = 0.0  # distance along that move to the gap's line
+    passable: bool = False  # that move clears the gap's edges (robot's width, free range)
+    normal: np.ndarray | None = None  # unit normal of the gap's line, away from the robot
 
 
 def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> list:
@@ -327,9 +329,9 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
     (:func:`obstacle_mask`) jumps away by more than 0.5 m and back; the two flank points are
     the gap's edges. A gap is an opening when its width lies between the robot's width plus
     twice ``opening_clearance_m`` and ``opening_max_m``, nothing stands in it and something is
-    seen beyond it. The move through it aims at a point past its middle, as far past as makes
-    the crossing steep enough that the gap's width seen along the move, ``w sin(theta)``, keeps
-    the clearance (a door seen obliquely is crossed beyond, not at, its frame)."""
+    seen beyond it. The move through it aims at a point past its middle: the nearest of 0.8 to
+    3 m past whose straight way clears the gap's edges (a door seen obliquely is crossed
+    steeply enough to fit, by aiming farther past it)."""
     ex = config.explorer
     min_w = config.robot.width_m + 2.0 * ex.opening_clearance_m
     obst = obstacle_mask(obs, config) if obstacles is None else obstacles
@@ -360,14 +362,41 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
                 continue
             if m > n // 2:
                 break
-            o = _opening(obs, dh, int(k), int(j), n, step, min_w, ex.opening_max_m)
+            o = _opening(obs, config, obstacles, dh, int(k), int(j), n, step, min_w)
             if o is not None:
                 out.append(o)
                 break
+    # a gap seen edge-on: a wall whose returns jump along its own line (the door's inside is
+    # hidden); it cannot be crossed from here, but a move along the wall can stop abeam of it
+    with np.errstate(invalid="ignore"):  # inf x 0 where a column has no obstacle
+        xy = np.column_stack([dh * np.cos(pans), dh * np.sin(pans)])
+    for k in np.nonzero(rise | fall)[0]:
+        idx = (np.arange(k - 2, k + 4) % n) if circular else np.arange(k - 2, k + 4)
+        if idx.min() < 0 or idx.max() >= n or not np.all(np.isfinite(dh[idx])):
+            continue
+        p = xy[idx]
+        gap = p[3] - p[2]
+        w = float(np.hypot(*gap))
+        if not (min_w <= w <= ex.opening_max_m):
+            continue
+        t = gap / w
+        off = (p - p[2]) @ np.array([-t[1], t[0]])
+        along = (p - p[2]) @ t
+        spacing = np.diff(along)
+        others = np.delete(spacing, 2)
+        if np.max(np.abs(off)) > 0.1 or not np.all(spacing > 0) or w < 4.0 * others.max():
+            continue  # not a line, or a jump no bigger than the wall's own (grazing) spacing
+        mid = 0.5 * (p[2] + p[3])
+        nrm = np.array([-t[1], t[0]])
+        if nrm @ mid < 0:
+            nrm = -nrm
+        pn = float(math.atan2(mid[1], mid[0]))
+        out.append(Opening(p[2], p[3], w, (pn, pn), 0.0, 0.0, mid, pn, float(np.hypot(*mid)),
+                           float(np.hypot(*mid)), False, nrm))  # fmt: skip
     return out
 
 
-def _opening(obs, dh, k, j, n, step, min_w, max_w):
+def _opening(obs, config, obstacles, dh, k, j, n, step, min_w):
     """The gap between flank pans k and j + 1 (see :func:`find_openings`), or None."""
     pans = obs.pans
     run = np.arange(k + 1, j + 1 if j >= k else j + 1 + n) % n
@@ -375,7 +404,7 @@ def _opening(obs, dh, k, j, n, step, min_w, max_w):
     pl = np.array([dh[k] * math.cos(pans[k]), dh[k] * math.sin(pans[k])])
     pr = np.array([dh[jr] * math.cos(pans[jr]), dh[jr] * math.sin(pans[jr])])
     w = float(np.hypot(*(pr - pl)))
-    if not (min_w <= w <= max_w):
+    if not (min_w <= w <= config.explorer.opening_max_m):
         return None
     t = (pr - pl) / w
     nrm = np.array([-t[1], t[0]])
@@ -392,15 +421,20 @@ def _opening(obs, dh, k, j, n, step, min_w, max_w):
     d = dh[run]
     if np.any(d < line - 0.05) or np.mean(d > line + 0.3) < 0.8:
         return None
-    q = min(min_w / w, 0.95)
-    lat = abs(float(t @ mid))
-    past = max(1.0, lat * q / math.sqrt(1.0 - q * q) - h)
-    tgt = mid + past * nrm
+    # the move through: to a point past the middle, the nearest past one whose straight way
+    # clears the gap's edges (the robot's corridor free until 0.3 m past the gap's line)
+    past = np.array([0.8, 1.2, 1.6, 2.0, 2.5, 3.0])
+    tgt = mid[None, :] + past[:, None] * nrm[None, :]
+    dist = np.hypot(tgt[:, 0], tgt[:, 1])
+    cross = h * dist / (tgt @ nrm)
+    tp = np.arctan2(tgt[:, 1], tgt[:, 0])
+    fr = free_ranges(obs, tp, config, obstacles)
+    ok = np.nonzero(fr - config.explorer.margin_m >= cross + 0.3)[0]
+    k = int(ok[0]) if ok.size else 0
     depth = float(np.median(np.minimum(d, obs.max_range)))
-    dist = float(np.hypot(*tgt))
-    cross = h * dist / float(nrm @ tgt)
     return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,
-                   depth, mid, float(math.atan2(tgt[1], tgt[0])), dist, cross)  # fmt: skip
+                   depth, mid, float(tp[k]), float(dist[k]), float(cross[k]),
+                   bool(ok.size), nrm)  # fmt: skip
 
 
 def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | None:
@@ -517,6 +551,8 @@ class Explorer:
         # a back-track blocked on its way to ``target``: {"target", "goal", "from", "detour"}
         self._blocked: dict | None = None
         self._tries: dict = {}  # "a-b" (edge attempted) -> blocked back-tracks so far
+        self._via: dict | None = None  # the second leg of a move through an opening
+        self._reopened = 0  # times failed driven edges were tried again (way home cut off)
         if self.config.explorer.detour_tries > 0:
             import scipy.sparse.csgraph  # noqa: F401  (the detour's planner; imported once here)
         self._last_obs: Observation | None = None
@@ -543,7 +579,13 @@ class Explorer:
             found = [(float(p), float(u), None) for p, u in self.directions(obs)]
             if ex.openings and ex.cap_by_free_range:
                 found = self._with_openings(obs, found, obst)
-            for pan, util, length in found:
+            else:
+                found = [(p, u, ln, None) for p, u, ln in found]
+            c, s_ = math.cos(self.pose[2]), math.sin(self.pose[2])
+            for pan, util, length, via in found:
+                if via is not None:  # robot frame -> map frame
+                    via = (float(self.pose[0] + c * via[0] - s_ * via[1]),
+                           float(self.pose[1] + s_ * via[0] + c * via[1]))  # fmt: skip
                 if util < ex.min_utility:
                     continue
                 fr = free_range(obs, pan, cfg, obst) if ex.cap_by_free_range else math.inf
@@ -552,6 +594,8 @@ class Explorer:
                     # the world's edge (a data set's served area) counts as an obstacle
                     lim = float(self.reach_limit(self.pose[:2], heading, ex.step_m))
                     fr = min(fr, lim + ex.margin_m)
+                if self.bounds is not None and ex.cap_by_free_range:
+                    fr = min(fr, self._to_bounds(heading))
                 cands.append(
                     Candidate(
                         heading=heading,
@@ -559,6 +603,7 @@ class Explorer:
                         free_range=fr,
                         pan=float(pan),
                         length=length,
+                        via=via,
                     )
                 )
         slope = {}
@@ -581,40 +626,71 @@ class Explorer:
         )
         return i
 
+    def _to_bounds(self, heading: float) -> float:
+        """Distance from the robot along ``heading`` to the edge of the world's bounds, less
+        half the robot's width: the area to explore ends there (beyond it, nothing to see); a
+        move stops ``margin_m`` before it as before an obstacle."""
+        x0, x1, y0, y1 = self.bounds
+        m = 0.5 * self.config.robot.width_m
+        c, s_ = math.cos(heading), math.sin(heading)
+        x, y = self.pose[0], self.pose[1]
+        t = math.inf
+        if c > 1e-12:
+            t = min(t, (x1 - m - x) / c)
+        elif c < -1e-12:
+            t = min(t, (x0 + m - x) / c)
+        if s_ > 1e-12:
+            t = min(t, (y1 - m - y) / s_)
+        elif s_ < -1e-12:
+            t = min(t, (y0 + m - y) / s_)
+        return max(t, 0.0)
+
     def _with_openings(self, obs: Observation, found: list, obst) -> list:
-        """The directions with the bubble's openings (:func:`find_openings`): a direction that
-        points into an opening the robot can cross (its corridor clear until past the gap's
-        line) aims through the opening's middle instead; an opening no direction points into
-        becomes a direction of utility nu rho (3.3, its pan extension times the range seen
-        through it); any other direction stops abeam of the nearest opening ahead when that
-        is between 1.05 tau_p and ``abeam_stretch`` steps away (from there it is crossed
-        square on)."""
+        """The directions with the bubble's openings (:func:`find_openings`), as (pan,
+        utility, length, via) with via a robot-frame point or None. A direction that points
+        into an opening the robot can cross (its corridor clear until past the gap's line)
+        aims through the opening's middle instead; an opening within reach that no direction
+        points into becomes a direction of utility nu rho (3.3, its pan extension times the
+        range seen through it); one too oblique to cross from here is reached by two legs, via
+        a point 0.8 m in front of its middle, then square through it. Any other direction
+        stops abeam of the nearest opening in a wall along it when that is between 1.05 tau_p
+        and ``abeam_stretch`` steps away (from there it is crossed square on)."""
         ex = self.config.explorer
+        found = [(p, u, ln, None) for p, u, ln in found]
         opens = find_openings(obs, self.config, obst)
         if not opens:
             return found
         far = ex.abeam_stretch * ex.step_m
         near = 1.05 * self.map.tau_p
-        passable = []
+        ways = []  # (opening, pan, length, via) of the openings within reach
         for o in opens:
-            fr = free_range(obs, o.pan, self.config, obst)
-            if o.cross <= far and fr - ex.margin_m >= o.cross + 0.3:
-                passable.append((o, min(o.length, fr - ex.margin_m, far)))
+            if o.passable and o.cross <= far:
+                fr = free_range(obs, o.pan, self.config, obst)
+                ways.append((o, o.pan, min(o.length, fr - ex.margin_m, far), None))
+                continue
+            a = o.mid - 0.8 * o.normal  # in front of the gap's middle, on the robot's side
+            t = o.mid + 1.2 * o.normal
+            da, dt = float(np.hypot(*a)), float(np.hypot(*t))
+            if not (0.3 <= da <= far and near <= dt <= far):
+                continue
+            if free_range(obs, math.atan2(a[1], a[0]), self.config, obst) < da + 0.3:
+                continue
+            ways.append((o, float(math.atan2(t[1], t[0])), dt, a))
 
         def inside(pan, o):
             a, b = o.pans
             return wrap_angle(pan - a) >= -1e-9 and wrap_angle(pan - a) <= wrap_angle(b - a) + 1e-9
 
         out, used = [], set()
-        for pan, util, length in found:
+        for pan, util, length, _ in found:
             fr = free_range(obs, pan, self.config, obst)
-            hit = [k for k, (o, _) in enumerate(passable) if inside(pan, o)]
+            hit = [k for k, w in enumerate(ways) if inside(pan, w[0])]
             used.update(hit)
             # re-aimed only when the direction itself would not get through the opening
-            blocked = [k for k in hit if fr - ex.margin_m < passable[k][0].cross + 0.3]
+            blocked = [k for k in hit if fr - ex.margin_m < ways[k][0].cross + 0.3]
             if blocked:
-                o, length = passable[blocked[0]]
-                out.append((o.pan, util, length))
+                _, wpan, wlen, via = ways[blocked[0]]
+                out.append((wpan, util, wlen, via))
                 continue
             u = np.array([math.cos(pan), math.sin(pan)])
             stops = []
@@ -623,11 +699,11 @@ class Explorer:
                 along = abs(float((o.right - o.left) @ u)) / o.width
                 if near <= s_ <= min(far, fr - ex.margin_m) and 0.5 <= lat <= 4.0 and along > 0.85:
                     stops.append(s_)
-            out.append((pan, util, min(stops) if stops else length))
-        for k, (o, length) in enumerate(passable):
-            if k in used or any(abs(wrap_angle(o.pan - p)) < math.radians(15) for p, _, _ in out):
+            out.append((pan, util, min(stops) if stops else length, None))
+        for k, (o, wpan, wlen, via) in enumerate(ways):
+            if k in used or any(abs(wrap_angle(wpan - q[0])) < math.radians(15) for q in out):
                 continue
-            out.append((o.pan, o.extent * o.depth, length))
+            out.append((wpan, o.extent * o.depth, wlen, via))
         return out
 
     def start(self, obs: Observation) -> int:
@@ -685,6 +761,11 @@ class Explorer:
     # deciding
     def _utility(self, i: int, cand: Candidate) -> float:
         if self.utility is None:
+            if self.config.explorer.order == "farthest":
+                # the longest free range first (whole metres, capped at the step's reach of
+                # the sensor), then nu rho (3.3): a corridor before the doors along it
+                fr = min(cand.free_range, self._last_obs.max_range if self._last_obs else 30.0)
+                return math.floor(fr) + cand.utility / (1.0 + abs(cand.utility))
             return cand.utility
         u = self.utility(self, i, cand)
         u = math.nan if u is None else float(u)
@@ -724,6 +805,19 @@ class Explorer:
             return Action(
                 "goto", i, float(math.atan2(d[1], d[0])), dist, point=(float(gx), float(gy))
             )
+        if self._via is not None:  # the second leg of a move through an opening
+            v, self._via = self._via, None
+            if v["node"] == i:
+                k = v["candidate"]
+                vec = np.asarray(v["target"]) - self.pose[:2]
+                heading = float(math.atan2(vec[1], vec[0]))
+                d = float(np.hypot(*vec))
+                if self._last_obs is not None:
+                    pan = wrap_angle(heading - self.pose[2])
+                    d = min(d, free_range(self._last_obs, pan, self.config) - ex.margin_m)
+                if d >= ex.min_step_m:
+                    return Action("explore", i, heading, d, candidate=k)
+                p.candidates[k].status = Status.FAILED
         while True:  # local step: best unexplored direction with room to move
             self._prune(i)
             k = self.map.best_candidate(i, lambda n, c: self._utility(n, c))
@@ -745,6 +839,16 @@ class Explorer:
             if d < shortest:
                 cand.status = Status.FAILED
                 continue
+            if cand.via is not None:  # first to the front of the opening, then through it
+                vec = np.asarray(cand.via) - self.pose[:2]
+                if float(np.hypot(*vec)) > 0.3:
+                    u = np.array([math.cos(cand.heading), math.sin(cand.heading)])
+                    tgt = p.c + cand.move_length(ex.step_m, ex.margin_m) * u
+                    self._via = {"node": i, "candidate": k, "target": [float(v) for v in tgt]}
+                    cand.status = Status.TAKEN
+                    self._blocked = None
+                    return Action("explore", i, float(math.atan2(vec[1], vec[0])),
+                                  float(np.hypot(*vec)), candidate=k, via=True)  # fmt: skip
             cand.status = Status.TAKEN
             self._blocked = None  # exploring from here: a blocked back-track is planned anew
             return Action("explore", i, heading, float(d), candidate=k)
@@ -757,14 +861,17 @@ class Explorer:
             if goal is None:
                 return None
             try:
-                path = self.map.path(i, goal)
+                path = self._route(i, goal)
             except Exception:
                 g = self.map.graph
-                if not (g.has_edge(i, goal) and g.edges[i, goal]["failed"]):
+                near = np.hypot(*(self.map.place(goal).c - self.pose[:2])) <= 2 * ex.step_m
+                if near and not (g.has_edge(i, goal) and g.edges[i, goal]["failed"]):
                     # no known way: try the straight line to it (an untraversed edge)
                     self.map.add_edge(i, goal, traversed=False)
                     path = [i, goal]
                 else:  # unreachable: give that node up
+                    if goal == self.map.mother and i != goal and self._reopen_driven():
+                        continue  # home is cut off only by driven edges: try them again
                     if goal in self.stack:
                         self.stack.remove(goal)
                     if goal == self.map.mother and i != goal:
@@ -782,6 +889,40 @@ class Explorer:
                     return act
                 continue
             return Action("backtrack", i, bearing, dist, target=int(nxt), goal=int(goal))
+
+    def _reopen_driven(self) -> bool:
+        """Clear the failed mark of edges the robot has driven (they are passable; a blocked
+        back-track over one was a matter of where the robot stood), at most twice a run, with
+        their detour counts, and re-localize on the current node (its drift may be what made
+        the way look blocked); True when any was cleared."""
+        if self._reopened >= 2:
+            return False
+        g = self.map.graph
+        edges = [(a, b) for a, b, d in g.edges(data=True) if d["failed"] and d["traversed"]]
+        if not edges:
+            return False
+        self._reopened += 1
+        # and trust the map over the drifted estimate: the robot stands at its node (3.2.2)
+        self.pose[:2] = self.map.place(self.current).c
+        for a, b in edges:
+            g.edges[a, b]["failed"] = False
+            self._tries.pop(f"{min(a, b)}-{max(a, b)}", None)
+        return True
+
+    def _route(self, i: int, j: int) -> list:
+        """Shortest known way i -> j over edges not known to fail, an edge never driven (a link
+        predicted by pruning, 3.3.4) counting three times its length: back-tracks keep to
+        driven ways unless a predicted link saves much. networkx raises when there is none."""
+        import networkx as nx
+
+        g = self.map.graph
+
+        def cost(a, b, d):
+            if d["failed"]:
+                return None
+            return d["length"] * (1.0 if d["traversed"] else 3.0)
+
+        return nx.shortest_path(g, i, j, weight=cost)
 
     def _clear_to(self, bearing: float, dist: float) -> bool:
         """Whether the current bubble shows the robot's corridor along ``bearing`` free up to
@@ -811,12 +952,13 @@ class Explorer:
             return Action("backtrack", i, bearing, dist, target=int(tgt), goal=b["goal"])
         key = f"{min(b['from'], tgt)}-{max(b['from'], tgt)}"
         self._tries[key] = self._tries.get(key, 0) + 1
-        heading, length = (None, None)
-        if self._tries[key] <= 2 * self.config.explorer.detour_tries:
-            heading, length = self._detour(bearing, dist)
-        if heading is None:
+        if self._tries[key] > 2 * self.config.explorer.detour_tries:
             self._give_up_edge(b["from"], tgt)
             return None
+        heading, length = self._detour(bearing, dist)
+        if heading is None:  # no way round seen: the straight move, it may bump
+            b["detour"] = False
+            return Action("backtrack", i, bearing, dist, target=int(tgt), goal=b["goal"])
         return Action("backtrack", i, heading, length, target=int(tgt), goal=b["goal"],
                       detour=True)  # fmt: skip
 
@@ -855,7 +997,7 @@ class Explorer:
         half_w = 0.5 * self.config.robot.width_m
         free = clear > half_w + ex.detour_clearance_m
         xx, yy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        free |= (np.hypot(xx - c0, yy - c0) * cell <= 0.3) & (clear > 0.15)  # the robot's spot
+        free |= np.hypot(xx - c0, yy - c0) * cell <= 0.3  # the robot's spot: it stands there
         # shortest ways from the robot over the free cells (8-connected)
         idx = np.full((n, n), -1, dtype=np.int64)
         idx[free] = np.arange(int(free.sum()))
@@ -905,48 +1047,56 @@ class Explorer:
 
     def _prune(self, i: int) -> None:
         """3.3.4 (directions to known places), and with ``prune_seen`` the directions whose
-        target lies in ground the map has already seen."""
+        target lies in ground the map has already seen: the disc a bubble at the target would
+        see (inside the world's bounds) is sampled at 64 points spread evenly over its area
+        (a sunflower pattern), a point is seen when it lies inside some place's seen ring
+        (per 10 degree bin of that place, nearer than the ring's radius), and the direction is
+        pruned when at least ``prune_seen`` of the points are seen."""
         ex = self.config.explorer
         self.map.prune(i, ex.step_m, ex.margin_m)
         if ex.prune_seen is None:
             return
-        seen, _ = self._seen_area()
-        if seen is None:
-            return
-        from shapely.geometry import Point, box
-
         place = self.map.place(i)
+        open_ = place.unexplored()
+        if not open_:
+            return
+        cs, rings = self._rings()
+        if cs is None:
+            return
         # what a bubble at the target would see: a disc of the ground-seeing radius
         rad = ex.prune_seen_radius_m or self._ground_r
         if not rad:
             if place.seen_ring is None:
                 return
             rad = float(np.percentile(place.seen_ring, 90)) / 10.0
-        for k in self.map.place(i).unexplored():
-            t = self.map.predicted_target(i, k, ex.step_m, ex.margin_m)
-            disc = Point(float(t[0]), float(t[1])).buffer(rad, quad_segs=8)
+        k64 = np.arange(64) + 0.5
+        ang = k64 * math.pi * (3.0 - math.sqrt(5.0))
+        disc = rad * np.sqrt(k64 / 64.0)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+        nb = rings.shape[1]
+        for k in open_:
+            q = self.map.predicted_target(i, k, ex.step_m, ex.margin_m) + disc
             if self.bounds is not None:  # the world's outside is never going to be seen
-                disc = disc.intersection(box(*np.asarray(self.bounds)[[0, 2, 1, 3]]))
-            area = disc.area
-            if area <= 0 or disc.intersection(seen).area >= ex.prune_seen * area:
-                self.map.place(i).candidates[k].status = Status.PRUNED
-
-    def _seen_area(self):
-        """(ground seen, None) in the map frame: the union of the places' compact seen rings
-        (:func:`bubble_explore.topomap.seen_ring`, stored in the map), grown place by place."""
-        from shapely.geometry import Polygon
-
-        if not hasattr(self, "_seen_ids"):
-            self._seen_ids, self._seen = set(), None
-        for p in self.map.places():
-            if p.id in self._seen_ids:
+                x0, x1, y0, y1 = self.bounds
+                q = q[(q[:, 0] >= x0) & (q[:, 0] <= x1) & (q[:, 1] >= y0) & (q[:, 1] <= y1)]
+            if len(q) == 0:
+                place.candidates[k].status = Status.PRUNED
                 continue
-            self._seen_ids.add(p.id)
-            if p.seen_ring is None:
-                continue
-            poly = Polygon(seen_ring_polygon(p.c, p.seen_ring)).buffer(0)
-            self._seen = poly if self._seen is None else self._seen.union(poly)
-        return self._seen, None
+            rel = q[None, :, :] - cs[:, None, :]
+            b = np.floor(np.arctan2(rel[..., 1], rel[..., 0]) % (2 * math.pi) * nb / (2 * math.pi))
+            b = np.clip(b.astype(int), 0, nb - 1)
+            r = np.take_along_axis(rings, b, axis=1)
+            seen = (np.hypot(rel[..., 0], rel[..., 1]) <= r).any(axis=0)
+            if seen.mean() >= ex.prune_seen:
+                place.candidates[k].status = Status.PRUNED
+
+    def _rings(self):
+        """(centres (N, 2), seen-ring radii (N, bins) in m) of the places that have a ring."""
+        ps = [p for p in self.map.places() if p.seen_ring is not None]
+        if not ps:
+            return None, None
+        cs = np.array([p.c for p in ps], dtype=np.float64)
+        rings = np.array([p.seen_ring for p in ps], dtype=np.float64) / 10.0
+        return cs, rings
 
     def _nearest_open(self) -> int | None:
         """The node with an unexplored direction nearest to the current one along known,
@@ -1027,6 +1177,13 @@ class Explorer:
         self.pose = compose(prev_pose, delta)
         estimate = self.pose.copy()  # before the node assigner may re-localize it
         src = act.from_node
+        if act.via:  # in front of the opening: no place here, the second leg follows
+            if not motion.ok:
+                self.map.place(src).candidates[act.candidate].status = Status.FAILED
+                self._via = None
+            self._last_obs = obs
+            self._log(obs, src, act.kind, estimate)
+            return src
 
         if act.kind == "explore":
             cand = self.map.place(src).candidates[act.candidate]
@@ -1121,6 +1278,8 @@ class Explorer:
             "goals": [list(g) for g in self.goals],
             "blocked": self._blocked,
             "tries": dict(self._tries),
+            "via": self._via,
+            "reopened": self._reopened,
         }
 
     def load_state(self, st: dict, tmap: TopoMap) -> None:
@@ -1138,6 +1297,8 @@ class Explorer:
         self.goals = [tuple(g) for g in st.get("goals", [])]
         self._blocked = st.get("blocked")
         self._tries = dict(st.get("tries", {}))
+        self._via = st.get("via")
+        self._reopened = int(st.get("reopened", 0))
 
 
 # --- the pipeline

@@ -55,6 +55,7 @@ class Candidate:
     status: Status = Status.UNEXPLORED
     target: int | None = None  # the node it led to or was pruned to
     length: float | None = None  # preferred move (abeam of an opening, through one), m
+    via: tuple | None = None  # map-frame (x, y) the move goes through first (a door's front)
 
     def move_length(self, step: float, margin: float = 0.0) -> float:
         """How far a move along it goes: ``length`` (else ``step``), capped by the free range
@@ -73,6 +74,8 @@ class Candidate:
         }
         if self.length is not None:
             d["length"] = self.length
+        if self.via is not None:
+            d["via"] = [float(v) for v in self.via]
         return d
 
     @classmethod
@@ -86,6 +89,7 @@ class Candidate:
             status=Status(d["status"]),
             target=d.get("target"),
             length=None if d.get("length") is None else float(d["length"]),
+            via=None if d.get("via") is None else tuple(float(v) for v in d["via"]),
         )
 
 
@@ -115,10 +119,10 @@ class Place:
     def nbytes(self, footprint: bool = True) -> int:
         """Memory the place needs in the packed map (:meth:`TopoMap.pack`), bytes: pose as 3
         float32, each candidate as heading, utility, free range (float32), move length
-        (float16), status (uint8) and owner node (uint16), the descriptor and slope arrays as
-        stored (the descriptor as uint8, :func:`quantize_descriptor`), full ranges only with
-        ``keep_bubbles``; the ground ring kept for the coverage metric counts only with
-        ``footprint``."""
+        (float16), via point (2 float16, from the place), status (uint8) and owner node
+        (uint16), the descriptor and slope arrays as stored (the descriptor as uint8,
+        :func:`quantize_descriptor`), full ranges only with ``keep_bubbles``; the ground ring
+        kept for the coverage metric counts only with ``footprint``."""
         n = 3 * 4 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
         arrs = (self.descriptor, self.seen_ring, self.ranges, self.footprint if footprint else None)
         for arr in arrs:
@@ -169,7 +173,7 @@ DESCRIPTOR_Q_SCALE = 0.05
 DESCRIPTOR_LOG_MAX = math.log1p(100.0 / DESCRIPTOR_Q_SCALE)
 CANDIDATE_DTYPE = np.dtype(
     [("node", "<u2"), ("heading", "<f4"), ("utility", "<f4"), ("free_range", "<f4"),
-     ("length", "<f2"), ("status", "u1")]
+     ("length", "<f2"), ("via", "<f2", (2,)), ("status", "u1")]
 )  # fmt: skip
 EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f4"), ("flags", "u1")])
 STATUS_CODES = {"unexplored": 0, "taken": 1, "pruned": 2, "failed": 3}
@@ -418,7 +422,9 @@ class TopoMap:
         ps = self.places()
         out = {"poses": np.array([p.pose for p in ps], dtype=np.float32).reshape(-1, 3)}
         cands = [(p.id, c.heading, c.utility, c.free_range,
-                  np.nan if c.length is None else c.length, STATUS_CODES[c.status.value])
+                  np.nan if c.length is None else c.length,
+                  (np.nan, np.nan) if c.via is None else np.subtract(c.via, p.c),
+                  STATUS_CODES[c.status.value])
                  for p in ps for c in p.candidates]  # fmt: skip
         out["candidates"] = np.array(cands, dtype=CANDIDATE_DTYPE)
         out["edges"] = np.array(
