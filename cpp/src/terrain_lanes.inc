@@ -59,14 +59,6 @@ inline unsigned bits(vm m) {
 
 inline bool any(vm m) { return bits(m) != 0; }
 
-// Inverse range-noise variance of a height residual on the line of slope b:
-// 1 / max(|sn - b cs|, kGrazeFloor)^2.
-inline vd noise_weight(vd sn, vd cs, vd b) {
-    const vd g = vabs(sn - b * cs), f = splat(kGrazeFloor);
-    const vd gf = g < f ? f : g;
-    return 1.0 / (gf * gf);
-}
-
 // atan(y / x) to double precision: Cephes' reduction of |y / x| to at most tan(pi / 8), done
 // on y and x, and its rational approximation (relative error about 2e-16, as the C library's).
 inline vd vatan_ratio(vd y, vd x) {
@@ -131,6 +123,26 @@ class Lanes {
         ok = reinterpret_cast<vm*>(p);
     }
 };
+
+// w[j] = 1 / max(|sn - b cs|, kGrazeFloor)^2 for the used points j < n (0 beyond), the inverse
+// range-noise variance of a height residual on the line of slope b. Two points share one
+// division: 1 / g0^2 = g1^2 / (g0^2 g1^2).
+inline void noise_weights(const Lanes& ws, int nt, vd n, vd b, vd* w) {
+    const vd f = splat(kGrazeFloor), zero = splat(0.0);
+    auto g2 = [&](int j) {
+        const vd g = vabs(ws.sn[j] - b * ws.cs[j]);
+        const vd gf = g < f ? f : g;
+        return gf * gf;
+    };
+    int j = 0;
+    for (; j + 1 < nt; j += 2) {
+        const vd g0 = g2(j), g1 = g2(j + 1);
+        const vd r = 1.0 / (g0 * g1);
+        w[j] = splat(j) < n ? g1 * r : zero;
+        w[j + 1] = splat(j + 1) < n ? g0 * r : zero;
+    }
+    if (j < nt) w[j] = splat(j) < n ? 1.0 / g2(j) : zero;
+}
 
 struct Best {
     vd s, cost, b, icept, lam;  // split (n: flat), its cost, slope, intercept (NaN: hinge), hinge
@@ -325,22 +337,19 @@ inline void slope_pans(const SlopeContext& c, int k0, int k1, SlopeMap& out) {
         // d_rho (sin f2 - b cos f2). The first pass takes b = 0 (flat ground), each later one
         // the previous pass' slope. With no passes: plain least squares in height.
         ws.left[0] = zero;  // left[s] = sum_{i<s} w0 z^2
-        for (int j = 0; j < nt; ++j) {
-            const vm used = splat(j) < n;
-            const vd w = passes > 0 ? noise_weight(ws.sn[j], ws.cs[j], zero) : one;
-            ws.w0[j] = used ? w : zero;
-            ws.left[j + 1] = ws.left[j] + ws.w0[j] * ws.z[j] * ws.z[j];
+        if (passes > 0) {
+            noise_weights(ws, nt, n, zero, ws.w0);
+        } else {
+            for (int j = 0; j < nt; ++j) ws.w0[j] = splat(j) < n ? one : zero;
         }
+        for (int j = 0; j < nt; ++j) ws.left[j + 1] = ws.left[j] + ws.w0[j] * ws.z[j] * ws.z[j];
         Best best{};
         vd b = zero;
         for (int pass = 0; pass < std::max(passes, 1); ++pass) {
             if (pass == 0) {
                 std::copy_n(ws.w0, nt, ws.w1);
             } else {
-                for (int j = 0; j < nt; ++j) {
-                    const vm used = splat(j) < n;
-                    ws.w1[j] = used ? noise_weight(ws.sn[j], ws.cs[j], b) : zero;
-                }
+                noise_weights(ws, nt, n, b, ws.w1);
             }
             best = search(ws, nt, n, mp);
             b = best.s < n ? best.b : zero;
