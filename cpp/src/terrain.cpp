@@ -146,6 +146,8 @@ struct ElevationContext {
 
 }  // namespace
 
+// The lane kernels of terrain_lanes.inc, once per instruction set (picked at run time below),
+// without fused multiply-adds: every instruction set gives the same bits.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpsabi"
 
