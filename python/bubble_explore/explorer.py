@@ -553,6 +553,7 @@ class Explorer:
         self._tries: dict = {}  # "a-b" (edge attempted) -> blocked back-tracks so far
         self._via: dict | None = None  # the second leg of a move through an opening
         self._reopened = 0  # times failed driven edges were tried again (way home cut off)
+        self._recenter: int | None = None  # node the robot last moved back onto
         if self.config.explorer.detour_tries > 0:
             import scipy.sparse.csgraph  # noqa: F401  (the detour's planner; imported once here)
         self._last_obs: Observation | None = None
@@ -831,10 +832,18 @@ class Explorer:
                 off = float(np.hypot(*(self.pose[:2] - p.c)))
                 if off > 0.2:  # back at the place but not on it: aim at the same target
                     v = p.c + d * np.array([math.cos(heading), math.sin(heading)]) - self.pose[:2]
-                    heading = float(math.atan2(v[1], v[0]))
-                    pan = wrap_angle(heading - self.pose[2])
-                    fr = free_range(self._last_obs, pan, self.config)
-                    d = min(float(np.hypot(*v)), fr - ex.margin_m)
+                    aim = float(math.atan2(v[1], v[0]))
+                    fr = free_ranges(self._last_obs, [wrap_angle(aim - self.pose[2]),
+                                     wrap_angle(heading - self.pose[2])], self.config)  # fmt: skip
+                    to_aim = min(float(np.hypot(*v)), fr[0] - ex.margin_m)
+                    along = min(d, fr[1] - ex.margin_m)  # else the same heading from here
+                    heading, d = (aim, to_aim) if to_aim >= along else (heading, along)
+                    if d < shortest and off > 0.5 and self._recenter != i:
+                        # blocked from where the robot stands: first back onto the place
+                        self._recenter = i
+                        v = p.c - self.pose[:2]
+                        return Action("backtrack", i, float(math.atan2(v[1], v[0])),
+                                      off, target=int(i), goal=int(i))  # fmt: skip
             # a move shorter than tau_p would land on this very node (3.15)
             if d < shortest:
                 cand.status = Status.FAILED
@@ -850,6 +859,7 @@ class Explorer:
                     return Action("explore", i, float(math.atan2(vec[1], vec[0])),
                                   float(np.hypot(*vec)), candidate=k, via=True)  # fmt: skip
             cand.status = Status.TAKEN
+            self._recenter = None
             self._blocked = None  # exploring from here: a blocked back-track is planned anew
             return Action("explore", i, heading, float(d), candidate=k)
         # global step: back-track
@@ -892,10 +902,10 @@ class Explorer:
 
     def _reopen_driven(self) -> bool:
         """Clear the failed mark of edges the robot has driven (they are passable; a blocked
-        back-track over one was a matter of where the robot stood), at most twice a run, with
+        back-track over one was a matter of where the robot stood), at most 4 times a run, with
         their detour counts, and re-localize on the current node (its drift may be what made
         the way look blocked); True when any was cleared."""
-        if self._reopened >= 2:
+        if self._reopened >= 4:
             return False
         g = self.map.graph
         edges = [(a, b) for a, b, d in g.edges(data=True) if d["failed"] and d["traversed"]]
@@ -1280,6 +1290,7 @@ class Explorer:
             "tries": dict(self._tries),
             "via": self._via,
             "reopened": self._reopened,
+            "recenter": self._recenter,
         }
 
     def load_state(self, st: dict, tmap: TopoMap) -> None:
@@ -1299,6 +1310,7 @@ class Explorer:
         self._tries = dict(st.get("tries", {}))
         self._via = st.get("via")
         self._reopened = int(st.get("reopened", 0))
+        self._recenter = st.get("recenter")
 
 
 # --- the pipeline
