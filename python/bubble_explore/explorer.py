@@ -976,10 +976,11 @@ class Explorer:
         """(map heading, length) of a detour toward the blocked target: the first straight leg
         (at most ``detour_m``) of the shortest way toward it through the current bubble's free
         space (obstacle returns, see :func:`obstacle_mask`, grown by half the robot's width
-        plus ``detour_clearance_m``; a 0.1 m grid of at most 4 m around the robot, nothing
-        stored), to the target or to the reachable cell nearest to it. The leg goes to the
-        farthest point of that way in straight sight, so it aims through the middle of a door
-        rather than at its frame. (None, None) when no leg of ``min_step_m`` is free."""
+        plus ``detour_clearance_m``; a 0.1 m grid round the robot and the target, at most 4 m
+        from the robot, nothing stored), to the target or to the reachable cell nearest to
+        it. The leg goes to the farthest point of that way in straight sight, so it aims
+        through the middle of a door rather than at its frame. (None, None) when no leg of
+        ``min_step_m`` is free."""
         from scipy import ndimage
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
@@ -988,33 +989,33 @@ class Explorer:
         obs = self._last_obs
         if obs is None:
             return None, None
-        obst = obstacle_mask(obs, self.config)
         rel = wrap_angle(bearing - self.pose[2])  # target in the robot frame
         tx, ty = dist * math.cos(rel), dist * math.sin(rel)
         cell = 0.1
-        half = min(max(dist + 1.0, 3.0), 4.0)
-        n = int(round(2 * half / cell)) + 1
-        c0 = n // 2
-        occ = np.zeros((n, n), dtype=bool)
-        r = obs.ranges[obst]
-        dh = r * np.cos(np.broadcast_to(obs.tilts[:, None], obs.ranges.shape)[obst])
-        pg = np.broadcast_to(obs.pans[None, :], obs.ranges.shape)[obst]
-        ix = np.round(dh * np.cos(pg) / cell).astype(int) + c0
-        iy = np.round(dh * np.sin(pg) / cell).astype(int) + c0
-        keep = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
+        # the window: the robot and the target with 1.5 m round them, at most 4 m from the robot
+        lo = [max(-4.0, min(0.0, v) - 1.5) for v in (tx, ty)]
+        hi = [min(4.0, max(0.0, v) + 1.5) for v in (tx, ty)]
+        nx_, ny_ = (int(round((h - l_) / cell)) + 1 for l_, h in zip(lo, hi))
+        i0, j0 = int(round(-lo[0] / cell)), int(round(-lo[1] / cell))
+        occ = np.zeros((nx_, ny_), dtype=bool)
+        dh = obstacle_profile(obs, self.config)  # along a pan, the nearest return hides the rest
+        keep = np.isfinite(dh)
+        ix = np.round((dh[keep] * np.cos(obs.pans[keep]) - lo[0]) / cell).astype(int)
+        iy = np.round((dh[keep] * np.sin(obs.pans[keep]) - lo[1]) / cell).astype(int)
+        keep = (ix >= 0) & (ix < nx_) & (iy >= 0) & (iy < ny_)
         occ[ix[keep], iy[keep]] = True
         clear = ndimage.distance_transform_edt(~occ) * cell
         half_w = 0.5 * self.config.robot.width_m
         free = clear > half_w + ex.detour_clearance_m
-        xx, yy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        free |= np.hypot(xx - c0, yy - c0) * cell <= 0.3  # the robot's spot: it stands there
+        xx, yy = np.meshgrid(np.arange(nx_), np.arange(ny_), indexing="ij")
+        free |= np.hypot(xx - i0, yy - j0) * cell <= 0.3  # the robot's spot: it stands there
         # shortest ways from the robot over the free cells (8-connected)
-        idx = np.full((n, n), -1, dtype=np.int64)
+        idx = np.full((nx_, ny_), -1, dtype=np.int64)
         idx[free] = np.arange(int(free.sum()))
         rows, cols, w = [], [], []
         for du, dv in ((1, 0), (0, 1), (1, 1), (1, -1)):
-            a = idx[max(0, -du) : n - max(0, du), max(0, -dv) : n - max(0, dv)]
-            b = idx[max(0, du) : n + min(0, du) or None, max(0, dv) : n + min(0, dv) or None]
+            a = idx[: nx_ - du, max(0, -dv) : ny_ - max(0, dv)]
+            b = idx[du:, max(0, dv) : ny_ + min(0, dv) or None]
             both = (a >= 0) & (b >= 0)
             rows.append(a[both])
             cols.append(b[both])
@@ -1022,26 +1023,26 @@ class Explorer:
         m = int(free.sum())
         g = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(m, m)).tocsr()  # fmt: skip
-        dist_c, pred = dijkstra(g, directed=False, indices=int(idx[c0, c0]),
-                                return_predecessors=True)  # fmt: skip
+        start = int(idx[i0, j0])
+        dist_c, pred = dijkstra(g, directed=False, indices=start, return_predecessors=True)
         cx, cy = xx[free], yy[free]
         reach = np.isfinite(dist_c)
-        gx, gy = tx / cell + c0, ty / cell + c0
+        gx, gy = (tx - lo[0]) / cell, (ty - lo[1]) / cell
         dgoal = np.where(reach, np.hypot(cx - gx, cy - gy), np.inf)
         k = int(np.argmin(dgoal))
         path = []
-        while k >= 0 and k != idx[c0, c0]:
+        while k >= 0 and k != start:
             path.append(k)
             k = int(pred[k])
         sight = free | (clear > half_w + 0.02)
         for k in path:  # from the far end: the farthest point in straight sight, in reach
-            px, py = (cx[k] - c0) * cell, (cy[k] - c0) * cell
+            px, py = (cx[k] - i0) * cell, (cy[k] - j0) * cell
             d = math.hypot(px, py)
             if d > ex.detour_m or d < ex.min_step_m:
                 continue
             q = max(2, int(d / (0.5 * cell)))
-            sx = np.round(np.linspace(0, px, q) / cell).astype(int) + c0
-            sy = np.round(np.linspace(0, py, q) / cell).astype(int) + c0
+            sx = np.round(np.linspace(0, px, q) / cell).astype(int) + i0
+            sy = np.round(np.linspace(0, py, q) / cell).astype(int) + j0
             if sight[sx, sy].all():
                 return wrap_angle(self.pose[2] + math.atan2(py, px)), float(d)
         return None, None
