@@ -138,8 +138,10 @@ class ExplorerRobot:
         self._scores = {}
         nodes = list(dict.fromkeys([self.ex.current] + list(self.ex.stack)))
         for i in nodes:
-            self.ex.map.prune(i, ex.step_m, ex.margin_m)
             p = self.ex.map.place(i)
+            if not p.unexplored():  # nothing to prune or score (most of a deep stack)
+                continue
+            self.ex.map.prune(i, ex.step_m, ex.margin_m)
             ks = list(p.unexplored())
             if not ks:
                 continue
