@@ -25,6 +25,7 @@ The compact form is the ``(2, n_pan)`` array ``[theta, lambda1]`` (the thesis' 2
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -962,16 +963,37 @@ def polar_reconstruct(heights, knots, d_query) -> np.ndarray:
     return out
 
 
-def denoise_window(grid, *, tilt_span: float = math.radians(2.5), cells: int = 63):
-    """(tilt_half, pan_half) of :func:`denoise_ranges`' neighbourhood on ``grid``: at least 3
-    tilts either side and enough to span ``tilt_span`` rad of tilt, then as many pans as keep
-    the window near ``cells`` cells (at least 1 either side). A 1 deg or coarser tilt step gives
-    (3, 4); 0.5 deg gives (5, 2)."""
+def denoise_window(grid, *, length: float = 0.1) -> tuple[float, float]:
+    """Side lengths (m, along the ground) of :func:`denoise_ranges`' two window sizes on
+    ``grid``: ``length`` and twice it at a tilt step of 1 deg or finer, growing as the fourth root
+    of the tilt step beyond (coarser grids have fewer cells per square metre)."""
+    if not length > 0.0:
+        raise ValueError(f"length must be > 0 m, got {length}")
     n_pan, tmin, tmax, n_tilt = _grid_tuple(grid)
-    step = (tmax - tmin) / (n_tilt - 1) if n_tilt > 1 else math.inf
-    tilt_half = max(3, int(round(tilt_span / step))) if math.isfinite(step) else 3
-    pan_half = max(1, int(round((cells / (2 * tilt_half + 1) - 1) / 2)))
-    return tilt_half, pan_half
+    step = (tmax - tmin) / (n_tilt - 1) if n_tilt > 1 else math.radians(1.0)
+    small = float(length) * max(1.0, step / math.radians(1.0)) ** 0.25
+    return small, 2.0 * small
+
+
+# Upper-triangle index pairs of a symmetric 3 x 3 matrix, in channel order.
+_IU3 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _row_spacing(p, tilts, n_pan):
+    """Median ground spacing (m) of each tilt row's points: between neighbouring tilts and
+    between neighbouring pans; inf where a row has no points."""
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows
+        if p.shape[0] > 1:
+            gap = np.nanmedian(np.linalg.norm(np.diff(p, axis=0), axis=-1), axis=1)
+            st = np.concatenate([gap[:1], 0.5 * (gap[1:] + gap[:-1]), gap[-1:]])
+        else:
+            st = np.full(1, np.inf)
+        sp = np.nanmedian(np.linalg.norm(p, axis=-1), axis=1) * np.cos(tilts)
+    sp = sp * (2.0 * math.pi / n_pan)
+    st = np.where(np.isfinite(st) & (st > 0), st, np.inf)
+    sp = np.where(np.isfinite(sp) & (sp > 0), sp, np.inf)
+    return st, sp
 
 
 def denoise_ranges(
@@ -979,76 +1001,121 @@ def denoise_ranges(
     *,
     grid=None,
     range_noise: float = 0.01,
-    tilt_half: int | None = None,
-    pan_half: int | None = None,
-    radius: float = 0.3,
-    passes: int = 2,
+    lengths=None,
+    min_cells: int = 5,
 ) -> np.ndarray:
-    """The bubble's ranges with range noise reduced by local plane fits.
+    """The bubble's ranges with range noise reduced by edge-preserving local plane fits.
 
-    A plane n.p = c seen from the sensor gives 1 / rho = (n . u) / c, linear in the ray's unit
-    direction u, in any frame. So each cell's 1 / rho is fitted, by least squares, as a linear
-    function of u over the neighbouring cells (``tilt_half`` tilts, ``pan_half`` pans, periodic)
-    whose points lie within ``radius`` m of the cell's point; the fit's value at the cell's own
-    direction replaces it. Later passes drop neighbours more than 3 ``range_noise`` from the
-    previous fit (edges of walls and rocks). Exact on planar terrain; NaN and +inf cells are
-    left as they are and never used.
-
-    The neighbourhood follows the grid (:func:`denoise_window`): by default it spans at least
-    2.5 deg of tilt and holds about 63 cells, so a fine tilt step gets more tilts and fewer pans
-    (rays fanning out along the ground, where the profile is read, rather than across it)."""
+    A plane n.p = c seen from the sensor gives 1 / rho = (n / c) . u, linear in the ray's unit
+    direction u. Each cell's 1 / rho is fitted as w . u by least squares weighted by rho^4 (so
+    residuals are in range units; bounded to 16x the row median's) over windows of ground side
+    ``lengths`` (m; default :func:`denoise_window`): per tilt row, as many tilts and pans either
+    side as span half the side at that row's median point spacing. Each size is tried in 9
+    placements: centred on the cell and shifted by half its extent so that the cell sits on an
+    edge or a corner (Kuwahara). A fit across a fold or an edge of the terrain leaves residuals
+    above the noise, so each placement's value at the cell is weighted by exp(-z^2 / 2) / v: z
+    the excess of its residual variance over ``range_noise``^2 in standard deviations
+    (chi-square, n - 3 degrees of freedom; 0 when below), v the variance factor of the fitted
+    value at the cell. Exact on planes (window sums are prefix sums, to about 1e-8 relative).
+    NaN and +inf cells are left as they are and never used; cells with no placement of
+    ``min_cells`` usable cells keep their range."""
     ranges, grid, g = _bubble_parts(bubble, grid)
     if not range_noise >= 0.0:
         raise ValueError(f"range_noise must be >= 0 m, got {range_noise}")
-    auto_tilt, auto_pan = denoise_window(grid)
-    tilt_half = auto_tilt if tilt_half is None else int(tilt_half)
-    pan_half = auto_pan if pan_half is None else int(pan_half)
-    if tilt_half < 0 or pan_half < 0:
-        raise ValueError(f"tilt_half and pan_half must be >= 0, got {tilt_half}, {pan_half}")
+    lengths = denoise_window(grid) if lengths is None else tuple(np.atleast_1d(lengths))
+    if len(lengths) == 0 or not all(float(x) > 0.0 for x in lengths):
+        raise ValueError(f"lengths must be window sides > 0 m, got {lengths}")
+    if int(min_cells) < 3:
+        raise ValueError(f"min_cells must be >= 3 (a plane has 3 parameters), got {min_cells}")
     n_pan, n_tilt = g[0], g[3]
+    tilts = _tilts(g)
+    pans = np.arange(n_pan) * (2.0 * math.pi / n_pan)
     u = _level_dirs(g, 0.0, 0.0)  # sensor frame, (n_tilt, n_pan, 3)
     ok = np.isfinite(ranges) & (ranges > 0.0)
-    rho = np.where(ok, ranges, np.nan)
-    p = rho[..., None] * u
-    y = 1.0 / rho
-    gate = 3.0 * max(range_noise, 1e-4)
-
-    def shifted(a, dj, dk):
-        out = np.full_like(a, np.nan)
-        lo, hi = max(0, -dj), min(n_tilt, n_tilt - dj)
-        if hi > lo:
-            out[lo:hi] = a[lo + dj : hi + dj]
-        return np.roll(out, -dk, axis=1)
-
-    pred = None
-    for _ in range(max(1, int(passes))):
-        a = np.zeros((n_tilt, n_pan, 4, 4))
-        bvec = np.zeros((n_tilt, n_pan, 4))
-        for dj in range(-tilt_half, tilt_half + 1):
-            for dk in range(-pan_half, pan_half + 1):
-                yn = shifted(y, dj, dk)
-                un = np.stack([shifted(u[..., i], dj, dk) for i in range(3)], axis=-1)
-                pn = un * (1.0 / yn)[..., None]
-                with np.errstate(invalid="ignore"):
-                    use = np.isfinite(yn) & ok
-                    use &= np.sum((pn - p) ** 2, axis=-1) <= radius * radius
-                    if pred is not None:
-                        # Residual in range against the previous pass' plane.
-                        yp = pred[..., 0] + np.einsum("tpi,tpi->tp", pred[..., 1:], un - u)
-                        use &= np.abs(1.0 / yp - 1.0 / yn) <= gate
-                x = np.concatenate([np.ones(yn.shape + (1,)), un - u], axis=-1)
-                x = np.where(use[..., None], x, 0.0)
-                a += x[..., :, None] * x[..., None, :]
-                bvec += x * np.where(use, yn, 0.0)[..., None]
-        # Small ridge on the direction terms: u lives on a sphere, so they are nearly collinear.
-        ridge = 1e-12 * np.maximum(np.trace(a[..., 1:, 1:], axis1=-2, axis2=-1), 1e-300)
-        a[..., 1:, 1:] += ridge[..., None, None] * np.eye(3)
-        enough = a[..., 0, 0] >= 4
-        a[~enough] = np.eye(4)
-        bvec[~enough] = 0.0
-        pred = np.linalg.solve(a, bvec[..., None])[..., 0]
-        pred[~enough] = np.nan
+    rho = np.where(ok, ranges, 1.0)
+    st, sp = _row_spacing(np.where(ok, ranges, np.nan)[..., None] * u, tilts, n_pan)
+    # 1 / rho has the variance range_noise^2 / rho^4: weights rho^4, relative to the row's
+    # median range and bounded (x16) so that grazing rays cannot swamp the sums.
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows
+        r_row = np.nanmedian(np.where(ok, ranges, np.nan), axis=1)
+    r_row = np.where(np.isfinite(r_row), r_row, 1.0)
+    w = np.where(ok, np.clip((rho / r_row[:, None]) ** 4, 1.0 / 16.0, 16.0), 0.0)
+    y = np.where(ok, 1.0 / rho, 0.0)
+    ch = np.stack(
+        [w * u[..., i] * u[..., j] for i, j in _IU3]
+        + [w * u[..., i] * y for i in range(3)]
+        + [w * y * y, ok.astype(float)],
+        axis=-1,
+    )
+    sizes = []
+    for side in lengths:
+        a = np.clip(np.round(0.5 * float(side) / st), 0, n_tilt).astype(int)
+        b = np.clip(np.round(0.5 * float(side) / sp), 1, max(1, n_pan // 4)).astype(int)
+        sizes.append((a, b))
+    # Window sums in two steps (prefix sums along the periodic pans, then along the tilts of
+    # the pan sums), so that each sum only cancels against sums of comparable size.
+    pad = 2 * max(int(b.max()) for _, b in sizes) + 1
+    pan_pre = np.zeros((n_tilt, n_pan + 2 * pad + 1, ch.shape[-1]))
+    pan_pre[:, 1:] = np.cumsum(ch[:, np.arange(-pad, n_pan + pad) % n_pan], axis=1)
+    k_idx = np.arange(n_pan)
+    # Local frame of each cell (pan and tilt tangents, the ray): fits solved there, scaled.
+    ct, stt = np.cos(tilts)[:, None], np.sin(tilts)[:, None]
+    cp, spn = np.cos(pans)[None, :], np.sin(pans)[None, :]
+    e1 = np.stack(np.broadcast_arrays(-spn, cp, 0.0 * cp), -1)
+    e2 = np.stack(np.broadcast_arrays(-stt * cp, -stt * spn, ct + 0.0 * cp), -1)
+    frame = np.stack(np.broadcast_arrays(e1, e2, u), -2)  # (n_tilt, n_pan, 3, 3), rows
+    sig2 = max(float(range_noise), 1e-4) ** 2
+    sig2 = sig2 / r_row[:, None] ** 4  # in the weighted 1 / rho of each cell's row
+    rows = np.arange(n_tilt)
+    num = np.zeros((n_tilt, n_pan))
+    den = np.zeros((n_tilt, n_pan))
+    for a, b in sizes:
+        for sk in (-1, 0, 1):
+            # Pan sums of every row for each half-width b in use, then windows along tilt.
+            sums = {sj: np.empty((n_tilt, n_pan, ch.shape[-1])) for sj in (-1, 0, 1)}
+            for bv in np.unique(b):
+                c0 = k_idx - bv + sk * bv + pad
+                band = pan_pre[:, c0 + 2 * bv + 1] - pan_pre[:, c0]
+                tilt_pre = np.zeros((n_tilt + 1,) + band.shape[1:])
+                tilt_pre[1:] = np.cumsum(band, axis=0)
+                sel = rows[b == bv]
+                for sj in (-1, 0, 1):
+                    r0 = np.clip(sel - a[sel] + sj * a[sel], 0, n_tilt - 1)
+                    r1 = np.clip(sel + a[sel] + sj * a[sel], 0, n_tilt - 1)
+                    sums[sj][sel] = tilt_pre[r1 + 1] - tilt_pre[r0]
+            for sj in (-1, 0, 1):
+                val, var, z2 = _window_fit(sums[sj], frame, sig2, min_cells)
+                wt = np.exp(-0.5 * z2) / var
+                wt = np.where(np.isfinite(wt) & np.isfinite(val), wt, 0.0)
+                num += wt * np.where(wt > 0, val, 0.0)
+                den += wt
     with np.errstate(invalid="ignore", divide="ignore"):
-        est = 1.0 / pred[..., 0]
-    good = ok & np.isfinite(est) & (est > 0)
+        est = 1.0 / (num / den)
+    good = ok & (den > 0) & np.isfinite(est) & (est > 0)
     return np.where(good, est, ranges)
+
+
+def _window_fit(s, frame, sig2, min_cells):
+    """From window sums ``s`` (moments of w u u^T, w u y, w y^2, count): the fitted 1 / rho at
+    each cell, its variance factor and the squared excess z of the residual variance over
+    ``sig2`` (in weighted 1 / rho units)."""
+    m = np.empty(s.shape[:2] + (3, 3))
+    for idx, (i, j) in enumerate(_IU3):
+        m[..., i, j] = m[..., j, i] = s[..., idx]
+    bv, yy, n = s[..., 6:9], s[..., 9], s[..., 10]
+    # Into the cell's frame (the fitted value is the ray coefficient), Jacobi-scaled.
+    m = frame @ m @ np.swapaxes(frame, -1, -2)
+    bv = np.einsum("...ij,...j->...i", frame, bv)
+    d = np.sqrt(np.maximum(np.diagonal(m, axis1=-2, axis2=-1), 1e-300))
+    m = m / (d[..., :, None] * d[..., None, :]) + 1e-10 * np.eye(3)
+    usable = n >= min_cells
+    m[~usable] = np.eye(3)
+    inv = np.linalg.inv(m)
+    coef = np.einsum("...ij,...j->...i", inv, bv / d) / d
+    val = np.where(usable, coef[..., 2], np.nan)
+    var = inv[..., 2, 2] / d[..., 2] ** 2
+    sse = np.maximum(yy - np.einsum("...i,...i", coef, bv), 0.0)
+    dof = np.maximum(n - 3, 1)
+    z = (sse / dof / sig2 - 1.0) * np.sqrt(dof / 2.0)
+    return val, var, np.maximum(z, 0.0) ** 2

@@ -265,23 +265,52 @@ def test_polar_compact_form_rebuilds_the_terrain():
 def test_denoise_ranges_is_exact_on_planes_and_reduces_noise():
     h, grid = 0.8, BubbleGrid(360, -40 * DEG, -3 * DEG, 75)
     flat = T.two_plane_world_ranges(grid, 0.0, 1.0, h, kind="flat", pitch=3 * DEG)
-    np.testing.assert_allclose(T.denoise_ranges(flat, grid=grid, range_noise=0.0), flat, rtol=1e-9)
+    np.testing.assert_allclose(T.denoise_ranges(flat, grid=grid, range_noise=0.0), flat, rtol=1e-8)
     noisy = T.two_plane_world_ranges(grid, 0.0, 1.0, h, kind="flat", noise=0.01, seed=3)
     clean = T.two_plane_world_ranges(grid, 0.0, 1.0, h, kind="flat")
     dn = T.denoise_ranges(noisy, grid=grid, range_noise=0.01)
     assert np.mean(np.abs(dn - clean)) < 0.4 * np.mean(np.abs(noisy - clean))
     noisy[:, 5] = np.nan
     assert np.all(np.isnan(T.denoise_ranges(noisy, grid=grid)[:, 5]))
-    with pytest.raises(ValueError, match="tilt_half"):
-        T.denoise_ranges(noisy, grid=grid, tilt_half=-1)
+    with pytest.raises(ValueError, match="lengths"):
+        T.denoise_ranges(noisy, grid=grid, lengths=(0.1, -1.0))
+    with pytest.raises(ValueError, match="min_cells"):
+        T.denoise_ranges(noisy, grid=grid, min_cells=2)
+    with pytest.raises(ValueError, match="range_noise"):
+        T.denoise_ranges(noisy, grid=grid, range_noise=-0.01)
+
+
+@pytest.mark.parametrize("kind", ["ramp", "incline"])
+def test_denoise_ranges_keeps_folds(kind):
+    # A 10 deg fold 2 m ahead: windows across it are outweighed by those on one side.
+    h, grid = 0.8, BubbleGrid(360, -40 * DEG, -3 * DEG, 75)
+    clean = T.two_plane_world_ranges(grid, 10 * DEG, 2.0, h, kind=kind)
+    u = grid.directions()
+    ok = np.isfinite(clean)
+    x = np.where(ok, clean, np.nan) * u[..., 0]  # along the facing: the fold is at x = 2 m
+    with np.errstate(invalid="ignore"):
+        near, away = ok & (np.abs(x - 2.0) < 0.15), ok & (np.abs(x - 2.0) > 0.6)
+    assert near.sum() > 300
+    exact = T.denoise_ranges(clean, grid=grid, range_noise=0.0)
+    np.testing.assert_allclose(exact[away], clean[away], rtol=1e-7)
+    assert np.max(np.abs(exact[near] - clean[near])) < 2e-4  # within 0.2 mm at the fold itself
+    noisy = T.two_plane_world_ranges(grid, 10 * DEG, 2.0, h, kind=kind, noise=0.01, seed=3)
+    dn = T.denoise_ranges(noisy, grid=grid, range_noise=0.01)
+
+    def dz(r, sel):  # height error of the points along their rays, m
+        return (r[sel] - clean[sel]) * u[..., 2][sel]
+
+    for sel in (near, ok):
+        assert np.mean(np.abs(dz(dn, sel))) < 0.5 * np.mean(np.abs(dz(noisy, sel)))
+    # No systematic rounding-off of the fold: the mean height error there is well below noise.
+    assert abs(np.mean(dz(dn, near))) < 2e-4
 
 
 def test_denoise_window_follows_the_tilt_step():
-    # At least 2.5 deg of tilt and about 63 cells: finer tilt steps get more tilts, fewer pans.
-    for step, want in ((0.25, (10, 1)), (0.5, (5, 2)), (1.0, (3, 4)), (2.0, (3, 4))):
-        n_tilt = int(round(27 / step)) + 1
-        grid = BubbleGrid(1000, -30 * DEG, -3 * DEG, n_tilt)
-        assert T.denoise_window(grid) == want
-        th, ph = T.denoise_window(grid)
-        assert th * step * DEG >= 2.5 * DEG - 1e-12 or th == 3
-        assert abs((2 * th + 1) * (2 * ph + 1) - 63) <= (2 * th + 1) * 1.5
+    # 0.1 and 0.2 m at 1 deg tilt steps and finer, growing as the fourth root of coarser steps.
+    for step, want in ((0.25, 0.1), (0.5, 0.1), (1.0, 0.1), (2.0, 0.1 * 2**0.25), (4.0, 0.1414)):
+        grid = BubbleGrid(1000, -30 * DEG, -2 * DEG, int(round(28 / step)) + 1)
+        small, large = T.denoise_window(grid)
+        assert small == pytest.approx(want, rel=1e-3) and large == pytest.approx(2 * small)
+    with pytest.raises(ValueError, match="length"):
+        T.denoise_window(grid, length=0.0)

@@ -273,7 +273,7 @@ def location_maps(world, pose, laser, truth, noise: float, z_floor: float = 0.01
     out = dict(ranges=r, maps={}, errors={}, errors_fine={})
     for key, (_, dz_true, ground, _) in (("errors", own), ("errors_fine", truth)):
         out["dz_true" if key == "errors" else "dz_true_fine"] = np.where(ground, dz_true, np.nan)
-    # Ours: ranges denoised by local plane fits before the profile is read off.
+    # Ours: ranges denoised by edge-preserving local plane fits before the profile is read off.
     r_dn = T.denoise_ranges(r, grid=laser.grid, range_noise=noise)
     for lev in (True, False):
         att = dict(pitch=pitch, roll=roll) if lev else {}
@@ -409,8 +409,9 @@ def table_2_3_cmd(
     console.print(
         "two_plane: the slope map's two planes per pan (2 N1 numbers, 2.23-2.26); polar8: terrain "
         "heights at 8 distances per pan (8 N1 numbers); profile: the bubble's own levelled "
-        "heights (ranges denoised by local plane fits), linear in distance; *_unlevelled: the same "
-        "without the robot's pitch and roll. E_dz: the thesis' mean |dz* - dz| / |dz*| over "
+        "heights (ranges denoised by edge-preserving local plane fits: 0.1 and 0.2 m windows, "
+        "centred or shifted, weighted by their residual), linear in distance; *_unlevelled: the "
+        "same without the robot's pitch and roll. E_dz: the thesis' mean |dz* - dz| / |dz*| over "
         f"true ground points with |dz*| >= {res['z_floor']} m; ratio: sum |dz* - dz| / sum "
         "|dz*|; |err|: mean absolute error (m). Target: at most half the thesis."
     )
