@@ -108,7 +108,7 @@ class ExplorerConfig(_Strict):
         0.08, ge=0, description="a detour keeps half the robot's width plus this from obstacles"
     )
     order: Literal["utility", "farthest"] = Field(
-        "utility",
+        "farthest",
         description="which unexplored direction of a place is taken first: utility (thesis "
         "3.3: nu rho); farthest: the longest free range (whole metres), then nu rho",
     )
@@ -136,7 +136,7 @@ class ExplorerConfig(_Strict):
     max_moves: int = Field(400, ge=1)
     min_utility: float = Field(0.0, ge=0, description="candidates below are ignored")
     prune_seen: Optional[float] = Field(  # noqa: UP045 (pydantic evaluates it on 3.9)
-        None,
+        0.8,
         gt=0,
         le=1,
         description="beyond the thesis: prune a direction when the ground a bubble at its target "

@@ -67,7 +67,7 @@ def test_a_gap_narrower_than_the_robot_and_its_clearance_is_no_opening():
 
 
 def test_the_corridor_move_stops_abeam_of_the_next_door_and_the_door_is_entered():
-    cfg = _cfg()
+    cfg = _cfg(order="utility")  # nu rho: the open door before the rest of the corridor
     world = sim.office()  # the default 1 m doors
     pose = (5.0, 0.0, 0.0)
     be, obs = _sense(world, pose, cfg)
