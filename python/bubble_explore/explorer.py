@@ -428,8 +428,11 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w):
     dist = np.hypot(tgt[:, 0], tgt[:, 1])
     cross = h * dist / (tgt @ nrm)
     tp = np.arctan2(tgt[:, 1], tgt[:, 0])
-    fr = free_ranges(obs, tp, config, obstacles)
-    ok = np.nonzero(fr - config.explorer.margin_m >= cross + 0.3)[0]
+    ok = np.zeros(0, dtype=int)
+    ex = config.explorer
+    if float(np.hypot(*mid)) <= ex.abeam_stretch * ex.step_m + w:  # a way through in reach
+        fr = free_ranges(obs, tp, config, obstacles)
+        ok = np.nonzero(fr - ex.margin_m >= cross + 0.3)[0]
     k = int(ok[0]) if ok.size else 0
     depth = float(np.median(np.minimum(d, obs.max_range)))
     return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,

@@ -118,11 +118,12 @@ class Place:
 
     def nbytes(self, footprint: bool = True) -> int:
         """Memory the place needs in the packed map (:meth:`TopoMap.pack`), bytes: pose as 3
-        float32, each candidate as heading, utility, free range (float32), move length
-        (float16), via point (2 float16, from the place), status (uint8) and owner node
-        (uint16), the descriptor and slope arrays as stored (the descriptor as uint8,
-        :func:`quantize_descriptor`), full ranges only with ``keep_bubbles``; the ground ring
-        kept for the coverage metric counts only with ``footprint``."""
+        float32, each candidate as heading, utility, free range, move length and via point
+        (2, from the place) as float16 (a heading to 2 mrad, a length to 2 cm at 30 m: what
+        deciding needs), status (uint8) and owner node (uint16), the descriptor and slope
+        arrays as stored (the descriptor as uint8, :func:`quantize_descriptor`), full ranges
+        only with ``keep_bubbles``; the ground ring kept for the coverage metric counts only
+        with ``footprint``."""
         n = 3 * 4 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
         arrs = (self.descriptor, self.seen_ring, self.ranges, self.footprint if footprint else None)
         for arr in arrs:
@@ -172,10 +173,10 @@ def bubble_descriptor(
 DESCRIPTOR_Q_SCALE = 0.05
 DESCRIPTOR_LOG_MAX = math.log1p(100.0 / DESCRIPTOR_Q_SCALE)
 CANDIDATE_DTYPE = np.dtype(
-    [("node", "<u2"), ("heading", "<f4"), ("utility", "<f4"), ("free_range", "<f4"),
+    [("node", "<u2"), ("heading", "<f2"), ("utility", "<f2"), ("free_range", "<f2"),
      ("length", "<f2"), ("via", "<f2", (2,)), ("status", "u1")]
 )  # fmt: skip
-EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f4"), ("flags", "u1")])
+EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f2"), ("flags", "u1")])
 STATUS_CODES = {"unexplored": 0, "taken": 1, "pruned": 2, "failed": 3}
 
 
