@@ -15,7 +15,7 @@ DEBS := build-essential cmake ninja-build pkg-config python3-dev python3-venv \
   libeigen3-dev libpcl-dev libopencv-dev libembree-dev libgtest-dev clang-format \
   python3-rospy python3-roslaunch rosbash python3-rosbag python3-tf2-ros \
   python3-std-msgs python3-geometry-msgs python3-nav-msgs python3-sensor-msgs \
-  python3-visualization-msgs python3-rosgraph-msgs
+  python3-visualization-msgs python3-rosgraph-msgs rviz
 
 .PHONY: setup debs hosts venv build demo test test-cpp test-python bench format lint clean
 
