@@ -354,22 +354,27 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
     if falls.size == 0:
         return []
     out = []
+    with np.errstate(invalid="ignore"):  # inf x 0 where a column has no obstacle
+        px, py = dh * np.cos(pans), dh * np.sin(pans)
     for k in np.nonzero(rise)[0]:
         after = (falls - k) % n if circular else falls - k
-        for j in falls[np.argsort(after)]:  # the first fall that closes a valid gap
-            m = int((j - k) % n) if circular else int(j - k)
+        js = falls[np.argsort(after)]
+        jr = (js + 1) % n
+        w = np.hypot(px[jr] - px[k], py[jr] - py[k])  # flank to flank: only door-sized ones
+        for j, m, wj in zip(js, np.sort(after), w):  # the first fall that closes a valid gap
             if m <= 0:
                 continue
             if m > n // 2:
                 break
+            if not (min_w <= wj <= ex.opening_max_m):
+                continue
             o = _opening(obs, config, obstacles, dh, int(k), int(j), n, step, min_w)
             if o is not None:
                 out.append(o)
                 break
     # a gap seen edge-on: a wall whose returns jump along its own line (the door's inside is
     # hidden); it cannot be crossed from here, but a move along the wall can stop abeam of it
-    with np.errstate(invalid="ignore"):  # inf x 0 where a column has no obstacle
-        xy = np.column_stack([dh * np.cos(pans), dh * np.sin(pans)])
+    xy = np.column_stack([px, py])
     for k in np.nonzero(rise | fall)[0]:
         idx = (np.arange(k - 2, k + 4) % n) if circular else np.arange(k - 2, k + 4)
         if idx.min() < 0 or idx.max() >= n or not np.all(np.isfinite(dh[idx])):
