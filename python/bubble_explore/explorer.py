@@ -27,14 +27,24 @@ Choices (documented, configurable in :class:`bubble_explore.config.ExplorerConfi
   to the deepest one that has; ``nearest`` (beyond the thesis): to the node with an unexplored
   direction nearest along known edges. All end at the mother node when nothing is left, unless
   ``return_home`` is False (stop where the robot is, as a frontier explorer does).
-- ``prune_seen`` (beyond the thesis, off by default): a direction is pruned when a disc of the
-  sensor's ground-seeing radius at its target (inside the world's bounds) is already seen to
-  that fraction by the places' seen rings (36 uint8 bins per place, stored in the map and
-  counted in its memory: the ground ring clipped to that radius).
+- ``prune_seen`` (beyond the thesis, 0.8 by default, None: off): a direction is pruned when a
+  disc of the sensor's ground-seeing radius at its target (inside the world's bounds) is
+  already seen to that fraction by the places' seen rings (36 uint8 bins per place, stored in
+  the map and counted in its memory: the ground ring clipped to that radius).
+- ``order`` ``farthest`` (default): a place's direction with the longest free range first
+  (a corridor before the doors along it), then nu rho; ``utility``: nu rho only (3.3).
+- ``openings`` (beyond the thesis, on by default): gaps in the bubble wider than the robot and
+  its clearance (doors) give directions through their middle, reached by two legs when seen
+  obliquely, and moves along a wall stop abeam of them (:func:`find_openings`).
 - ``cap_by_free_range`` False (the thesis' nearest-scan runs): the full step, only capped by
-  ``reach_limit`` (a data set's served area).
-- a back-track that arrives where the map says re-localizes on that node (the topological
-  assumption of 3.2.2: the robot recognizes visited places).
+  ``reach_limit`` (a data set's served area); otherwise the world's bounds cap it too.
+- a back-track checks its straight line in the current bubble; blocked (seen, or bumped into),
+  it detours (a free direction toward the target, else the first leg of a shortest way through
+  the bubble's free space) and retries, ``detour_tries`` times per edge, then fails the edge
+  and plans over other known edges (driven ones preferred); when only failed driven edges cut
+  the robot off from the mother node, it re-localizes on its node and tries them again.
+- ``relocalize`` (off by default): a back-track that arrives re-localizes on that node (the
+  topological assumption of 3.2.2); off, the corrected estimate is kept.
 """
 
 from __future__ import annotations
