@@ -1100,10 +1100,14 @@ class Explorer:
             rad = float(np.percentile(place.seen_ring, 90)) / 10.0
         k64 = np.arange(64) + 0.5
         ang = k64 * math.pi * (3.0 - math.sqrt(5.0))
-        disc = rad * np.sqrt(k64 / 64.0)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+        unit = np.sqrt(k64 / 64.0)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
         nb = rings.shape[1]
         for k in open_:
-            q = self.map.predicted_target(i, k, ex.step_m, ex.margin_m) + disc
+            # a bubble there sees no farther than the room the direction opens on: the disc is
+            # at most twice the direction's free range (indoors a room, outdoors the sensor's)
+            cand = place.candidates[k]
+            r_k = min(rad, max(2.0, 2.0 * cand.free_range)) if ex.cap_by_free_range else rad
+            q = self.map.predicted_target(i, k, ex.step_m, ex.margin_m) + r_k * unit
             if self.bounds is not None:  # the world's outside is never going to be seen
                 x0, x1, y0, y1 = self.bounds
                 q = q[(q[:, 0] >= x0) & (q[:, 0] <= x1) & (q[:, 1] >= y0) & (q[:, 1] <= y1)]
