@@ -332,6 +332,7 @@ class Opening:
     cross: float = 0.0  # distance along that move to the gap's line
     passable: bool = False  # that move clears the gap's edges (robot's width, free range)
     normal: np.ndarray | None = None  # unit normal of the gap's line, away from the robot
+    wall: bool = False  # a door: the returns on both sides continue the gap's line
 
 
 def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> list:
@@ -450,9 +451,16 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w):
         ok = np.nonzero(fr - ex.margin_m >= cross + 0.3)[0]
     k = int(ok[0]) if ok.size else 0
     depth = float(np.median(np.minimum(d, obs.max_range)))
+    # in a wall: the returns beside the gap (3 pans each side) lie on the gap's line
+    side = np.concatenate([np.arange(k - 3, k), np.arange(jr + 1, jr + 4)]) % n
+    sd = dh[side]
+    wall = bool(np.all(np.isfinite(sd)))
+    if wall:
+        sp = np.column_stack([sd * np.cos(pans[side]), sd * np.sin(pans[side])]) - pl
+        wall = bool(np.max(np.abs(sp @ nrm)) <= 0.1)
     return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,
                    depth, mid, float(tp[k]), float(dist[k]), float(cross[k]),
-                   bool(ok.size), nrm)  # fmt: skip
+                   bool(ok.size), nrm, wall)  # fmt: skip
 
 
 def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | None:
@@ -721,6 +729,8 @@ class Explorer:
             out.append((pan, util, min(stops) if stops else length, None))
         for k, (o, wpan, wlen, via) in enumerate(ways):
             if k in used or any(abs(wrap_angle(wpan - q[0])) < math.radians(15) for q in out):
+                continue
+            if not o.wall:  # a gap between things, not a door in a wall: no direction of its own
                 continue
             out.append((wpan, o.extent * o.depth, wlen, via))
         return out
