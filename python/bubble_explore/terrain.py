@@ -1035,7 +1035,8 @@ def denoise_ranges(
     rho = np.where(ok, ranges, 1.0)
     st, sp = _row_spacing(np.where(ok, ranges, np.nan)[..., None] * u, tilts, n_pan)
     # 1 / rho has the variance range_noise^2 / rho^4: weights rho^4, relative to the row's
-    # median range and bounded (x16) so that grazing rays cannot swamp the sums.
+    # median range and bounded (x16) so that grazing rays cannot swamp the sums; e = w / rho^4
+    # carries each cell's share of the residual a plane leaves in pure noise.
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows
         r_row = np.nanmedian(np.where(ok, ranges, np.nan), axis=1)
@@ -1045,7 +1046,7 @@ def denoise_ranges(
     ch = np.stack(
         [w * u[..., i] * u[..., j] for i, j in _IU3]
         + [w * u[..., i] * y for i in range(3)]
-        + [w * y * y, ok.astype(float)],
+        + [w * y * y, ok.astype(float), w, w / rho**4],
         axis=-1,
     )
     sizes = []
@@ -1066,7 +1067,6 @@ def denoise_ranges(
     e2 = np.stack(np.broadcast_arrays(-stt * cp, -stt * spn, ct + 0.0 * cp), -1)
     frame = np.stack(np.broadcast_arrays(e1, e2, u), -2)  # (n_tilt, n_pan, 3, 3), rows
     sig2 = max(float(range_noise), 1e-4) ** 2
-    sig2 = sig2 / r_row[:, None] ** 4  # in the weighted 1 / rho of each cell's row
     rows = np.arange(n_tilt)
     num = np.zeros((n_tilt, n_pan))
     den = np.zeros((n_tilt, n_pan))
@@ -1086,7 +1086,8 @@ def denoise_ranges(
                     sums[sj][sel] = tilt_pre[r1 + 1] - tilt_pre[r0]
             for sj in (-1, 0, 1):
                 val, var, z2 = _window_fit(sums[sj], frame, sig2, min_cells)
-                wt = np.exp(-0.5 * z2) / var
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    wt = np.exp(-0.5 * z2) / var  # NaN / inf where a window has no cells
                 wt = np.where(np.isfinite(wt) & np.isfinite(val), wt, 0.0)
                 num += wt * np.where(wt > 0, val, 0.0)
                 den += wt
@@ -1097,13 +1098,13 @@ def denoise_ranges(
 
 
 def _window_fit(s, frame, sig2, min_cells):
-    """From window sums ``s`` (moments of w u u^T, w u y, w y^2, count): the fitted 1 / rho at
-    each cell, its variance factor and the squared excess z of the residual variance over
-    ``sig2`` (in weighted 1 / rho units)."""
+    """From window sums ``s`` (moments w u u^T, w u y, w y^2, count, w, w / rho^4): the fitted
+    1 / rho at each cell, its variance (over range_noise^2) and the squared excess z of the
+    residual over what range noise of variance ``sig2`` leaves."""
     m = np.empty(s.shape[:2] + (3, 3))
     for idx, (i, j) in enumerate(_IU3):
         m[..., i, j] = m[..., j, i] = s[..., idx]
-    bv, yy, n = s[..., 6:9], s[..., 9], s[..., 10]
+    bv, yy, n, sw, se = s[..., 6:9], s[..., 9], s[..., 10], s[..., 11], s[..., 12]
     # Into the cell's frame (the fitted value is the ray coefficient), Jacobi-scaled.
     m = frame @ m @ np.swapaxes(frame, -1, -2)
     bv = np.einsum("...ij,...j->...i", frame, bv)
@@ -1114,8 +1115,10 @@ def _window_fit(s, frame, sig2, min_cells):
     inv = np.linalg.inv(m)
     coef = np.einsum("...ij,...j->...i", inv, bv / d) / d
     val = np.where(usable, coef[..., 2], np.nan)
-    var = inv[..., 2, 2] / d[..., 2] ** 2
-    sse = np.maximum(yy - np.einsum("...i,...i", coef, bv), 0.0)
-    dof = np.maximum(n - 3, 1)
-    z = (sse / dof / sig2 - 1.0) * np.sqrt(dof / 2.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = inv[..., 2, 2] / d[..., 2] ** 2 * se / sw
+        sse = np.maximum(yy - np.einsum("...i,...i", coef, bv), 0.0)
+        dof = np.maximum(n - 3, 1)
+        # Pure noise leaves E[sse] = sig2 sum(w / rho^4) (n - 3) / n: chi-square, n - 3 dof.
+        z = (sse * n / (sig2 * se * dof) - 1.0) * np.sqrt(dof / 2.0)
     return val, var, np.maximum(z, 0.0) ** 2
