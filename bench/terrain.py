@@ -144,7 +144,7 @@ def main(out_dir) -> dict:
     lines = [
         "# terrain benchmark",
         "",
-        *textwrap.wrap(text, 92),
+        *textwrap.wrap(text, 92, break_on_hyphens=False),
         "",
         "| bubble | numpy ms | C++ 1 thread ms | speed-up | C++ all cores ms | speed-up | "
         "same kinds | max theta diff (rad) | max dz diff (m) |",
