@@ -1001,8 +1001,10 @@ class Explorer:
                       detour=True)  # fmt: skip
 
     def _detour(self, bearing: float, dist: float):
-        """(map heading, length) of a detour toward the blocked target: the first straight leg
-        (at most ``detour_m``) of the shortest way toward it through the current bubble's free
+        """(map heading, length) of a detour toward the blocked target: a free direction within
+        45 degrees of its bearing when a leg along it (at most ``detour_m``, the free range less
+        the margin) ends clearly nearer to it, else the first straight leg (at most
+        ``detour_m``) of the shortest way toward it through the current bubble's free
         space (obstacle returns, see :func:`obstacle_mask`, grown by half the robot's width
         plus ``detour_clearance_m``; a 0.1 m grid round the robot and the target, at most 4 m
         from the robot, nothing stored), to the target or to the reachable cell nearest to
@@ -1019,6 +1021,16 @@ class Explorer:
             return None, None
         rel = wrap_angle(bearing - self.pose[2])  # target in the robot frame
         tx, ty = dist * math.cos(rel), dist * math.sin(rel)
+        # first the cheap way: a free direction within 45 degrees of the target's bearing along
+        # which a leg brings the robot clearly nearer to it
+        pans = rel + np.radians(np.arange(-45.0, 46.0, 5.0))
+        fr = free_ranges(obs, pans, self.config)
+        leg = np.clip(fr - ex.margin_m, 0.0, min(ex.detour_m, dist))
+        left = np.hypot(tx - leg * np.cos(pans), ty - leg * np.sin(pans))
+        left = np.where(leg >= ex.min_step_m, left, np.inf)
+        k = int(np.argmin(left))
+        if np.isfinite(left[k]) and left[k] <= dist - 0.7 * leg[k]:
+            return wrap_angle(self.pose[2] + float(pans[k])), float(leg[k])
         cell = 0.1
         # the window: the robot and the target with 1.5 m round them, at most 4 m from the robot
         lo = [max(-4.0, min(0.0, v) - 1.5) for v in (tx, ty)]
