@@ -15,6 +15,8 @@
   <arg name="start_pose" default="[0.0, 0.0, 0.0]"/>
   <arg name="max_linear" default="1.0"/>
   <arg name="max_angular" default="0.4"/>
+  <arg name="linear_decel" default="3.0"/>   <!-- m/s^2, how hard moves brake onto their goal -->
+  <arg name="angular_decel" default="8.0"/>  <!-- rad/s^2 -->
   <arg name="max_moves" default="400"/>
   <arg name="seed" default="0"/>
   <arg name="autostart" default="true"/>
@@ -43,6 +45,8 @@
       <rosparam param="start_pose" subst_value="true">$(arg start_pose)</rosparam>
       <param name="max_linear" value="$(arg max_linear)"/>
       <param name="max_angular" value="$(arg max_angular)"/>
+      <param name="linear_decel" value="$(arg linear_decel)"/>
+      <param name="angular_decel" value="$(arg angular_decel)"/>
       <param name="max_moves" value="$(arg max_moves)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="autostart" value="$(arg autostart)"/>

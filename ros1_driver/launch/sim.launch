@@ -9,6 +9,8 @@
   <arg name="start_pose" default="[1.0, 0.0, 0.0]"/>
   <arg name="max_linear" default="1.0"/>
   <arg name="max_angular" default="0.4"/>
+  <arg name="linear_decel" default="3.0"/>
+  <arg name="angular_decel" default="8.0"/>
   <arg name="max_moves" default="400"/>
   <arg name="explore" default="true"/>
   <arg name="autostart" default="true"/>
@@ -36,6 +38,8 @@
     <arg name="start_pose" value="$(arg start_pose)"/>
     <arg name="max_linear" value="$(arg max_linear)"/>
     <arg name="max_angular" value="$(arg max_angular)"/>
+    <arg name="linear_decel" value="$(arg linear_decel)"/>
+    <arg name="angular_decel" value="$(arg angular_decel)"/>
     <arg name="max_moves" value="$(arg max_moves)"/>
     <arg name="explore" value="$(arg explore)"/>
     <arg name="map_dir" value="$(arg map_dir)"/>

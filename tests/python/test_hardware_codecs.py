@@ -309,3 +309,18 @@ def test_scip_stream_counts_and_drops(chunks):
     got = stream.feed(b"".join(c.replace(b"\n", b"") for c in chunks) + b"\n\n" + raw)
     assert got and got[-1].timestamp == 11149560
     assert stream.replies_ok == len(got)
+
+
+def test_sensor_clock_dates_scans_by_the_smallest_delay_and_unwraps():
+    from bubble_explore.hardware.hokuyo import TIMESTAMP_WRAP, SensorClock
+
+    c = SensorClock(drift=0.0)
+    # taken at 100.000, 100.100, 100.200 s host time; they arrive 30, 5 and 80 ms later
+    assert c.host_time(1000, 100.030) == pytest.approx(100.030)  # first: arrival
+    assert c.host_time(1100, 100.105) == pytest.approx(100.105)
+    assert c.host_time(1200, 100.280) == pytest.approx(100.205)  # late: dated 75 ms earlier
+    # the sensor clock wraps at 2^24 ms: time goes on
+    c = SensorClock(drift=0.0)
+    c.host_time(TIMESTAMP_WRAP - 50, 10.0)
+    assert c.host_time(50, 10.100) == pytest.approx(10.100)
+    assert c.host_time(150, 10.250) == pytest.approx(10.200)

@@ -107,3 +107,86 @@ def test_replay_errors_name_the_problem(tmp_path):
     record_run(tmp_path / "run.bag")
     with pytest.raises(ValueError, match="namespace"):
         read_bag(tmp_path / "run.bag", namespace="robot_9")
+
+
+def _truth_rows():
+    """Ground truth at 50 Hz: at rest at the start, a half turn, at rest, a move of 3 m, at rest,
+    a half turn, at rest (stamp, x, y, yaw, v, w)."""
+    rows, t = [], 0.0
+
+    def rest(pose, n=10):
+        nonlocal t
+        for _ in range(n):
+            rows.append((t, *pose, 0.0, 0.0))
+            t += 0.02
+
+    def moving(pose, v, w, n=10):
+        nonlocal t
+        for _ in range(n):
+            rows.append((t, *pose, v, w))
+            t += 0.02
+
+    rest((1.0, 0.0, 0.0))
+    moving((1.0, 0.0, 1.5), 0.0, 8.0)
+    rest((1.0, 0.0, np.pi - 0.003))
+    moving((2.0, 0.0, 0.0), 3.0, 0.0)
+    rest((4.0, 0.01, 0.002))  # the move ends here: its decision is stamped now
+    stamp = t - 0.1
+    moving((4.0, 0.01, 1.5), 0.0, 8.0)
+    rest((4.0, 0.01, -np.pi + 0.004))
+    return rows, stamp
+
+
+def test_scan_poses_pairs_each_bubble_with_its_rests():
+    from bubble_explore.hardware.replay import Recording, rest_intervals, scan_poses
+
+    rows, stamp = _truth_rows()
+    assert len(rest_intervals(rows)) == 4
+    rec = Recording("/robot_0", truth=rows, config={"start_pose": [1.0, 0.0, 0.0]})
+    rec.decisions = [{"move": 1, "stamp": stamp}]
+    (a1, a2), (b1, b2) = scan_poses(rec)
+    np.testing.assert_allclose(a1, (1.0, 0.0, 0.0))
+    np.testing.assert_allclose(a2, (1.0, 0.0, np.pi - 0.003))
+    np.testing.assert_allclose(b1, (4.0, 0.01, 0.002))
+    np.testing.assert_allclose(b2, (4.0, 0.01, -np.pi + 0.004))
+    # The recording began after the first scan: the start pose stands in for it.
+    rec.truth = rows[10:]
+    (a1, a2), _ = scan_poses(rec)
+    np.testing.assert_allclose(a1, (1.0, 0.0, 0.0))
+    np.testing.assert_allclose(a2, (1.0, 0.0, np.pi - 0.003))
+
+
+def test_scan_poses_errors_name_the_problem():
+    from bubble_explore.hardware.replay import Recording, scan_poses
+
+    rows, stamp = _truth_rows()
+    rec = Recording("/robot_0", config={"start_pose": [1.0, 0.0, 0.0]})
+    rec.decisions = [{"move": 1, "stamp": stamp}]
+    with pytest.raises(ValueError, match="ground_truth"):
+        scan_poses(rec)
+    rec.truth = rows
+    rec.decisions = [{"move": 1}]
+    with pytest.raises(ValueError, match="decision 1: no stamp"):
+        scan_poses(rec)
+    rec.decisions = [{"move": 1, "stamp": stamp - 0.2}]  # the base was moving then
+    with pytest.raises(ValueError, match="not at rest"):
+        scan_poses(rec)
+    rec.decisions = [{"move": 1, "stamp": stamp}]
+    rec.truth = rows[:-10]  # no rest after the half turn
+    with pytest.raises(ValueError, match="no rest after"):
+        scan_poses(rec)
+
+
+def test_ros_scan_is_the_laser_scan_the_explorer_receives():
+    from bubble_explore.hardware.hokuyo import HokuyoParams
+    from bubble_explore.hardware.replay import ros_scan
+
+    mm = np.array([1, 6, 19, 20, 1234, 5600, 5601])
+    s = ros_scan(mm)
+    # error codes: no echo (1) is open space, others unknown; 20 mm and up are metres (float32)
+    assert s.ranges[0] == np.inf and np.isnan(s.ranges[1]) and np.isnan(s.ranges[2])
+    assert s.ranges[4] == float(np.float32(1234) / np.float32(1000.0))
+    assert s.ranges[5] < np.inf and s.ranges[6] == np.inf
+    p = HokuyoParams()
+    assert s.angle_min == float(np.float32(p.step_angle(p.amin)))
+    assert s.increment == float(np.float32(2 * np.pi / p.ares))

@@ -1,19 +1,29 @@
 """Test 2: the explorer explores the office world through the ROS stack (sim.launch: emulators,
-jaguar_base, hokuyo, explorer) and its topological graph matches the pure-Python run of the same
-world and seed in structure. The mission is capped at a few moves to keep the test short; the
-full mission is ``roslaunch bubble_explore_driver sim.launch``. The run is recorded with rosbag
-and replayed offline (``bubble-explore replay``) to the same decisions."""
+jaguar_base, hokuyo, explorer), the full mission, and its topological graph matches the
+pure-Python run of the same world and seed in structure: the same places and edges, visited in
+the same order, at the same positions (within 1 cm).
+
+The pure-Python run (``bubble_explore.hardware.replay.follow``) is the library's explorer on the
+simulator, sensing with the simulator's Hokuyo, whose moves end where the ROS robot's ended: the
+exploration is sensitive to millimetres (doors cleared by 1 cm, prunes on the edge of their
+threshold), so a run with exactly executed moves takes other turns after a few dozen moves
+(bench/ros_office.py measures both). Each move's target and the robot's true pose are checked
+separately: the closed loop lands within a few millimetres and milliradians of its goal and the
+odometry the map is built on stays within centimetres of the truth. The run is recorded with
+rosbag and replayed offline (``bubble-explore replay``) to the same decisions."""
 
 import json
+import math
 
-from ros_helpers import Topic, free_port, pure_python_run, same_structure, wait_for
+import numpy as np
+from ros_helpers import Topic, free_port, wait_for
 
-MOVES = 3
-START = (1.0, 0.0, 0.0)
+# The emulated base is faster than the Jaguar (1 m/s, 0.4 rad/s) to keep the mission short.
+FAST = ("max_linear:=4.0", "max_angular:=12.0", "linear_decel:=15.0", "angular_decel:=80.0")
 
 
-def test_office_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_path):
-    from bubble_explore.hardware.replay import replay_bag
+def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_path):
+    from bubble_explore.hardware.replay import follow, read_bag, replay, scan_poses
     from bubble_explore.topomap import TopoMap
     from std_msgs.msg import String
 
@@ -27,9 +37,7 @@ def test_office_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_pat
         "sim.launch",
         f"jaguar_port:={free_port()}",
         f"hokuyo_port:={free_port()}",
-        "max_linear:=2.0",
-        "max_angular:=4.0",
-        f"max_moves:={MOVES}",
+        *FAST,
         f"map_dir:={map_dir}",
         "record:=true",
         f"bag:={bag}",
@@ -42,16 +50,38 @@ def test_office_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_pat
             "failed",
         )
 
-    assert wait_for(finished, 90.0), procs.log("sim")[-3000:]
+    assert wait_for(finished, 420.0, step=0.5), procs.log("sim")[-3000:]
     info = json.loads(state.msg.data)
-    assert info["state"] == "max_moves" and info["moves"] == MOVES, info
-    tmap, _ = TopoMap.load(map_dir)
-    ref = pure_python_run("office", START, MOVES)
-    same_structure(tmap, ref.graph)
+    assert info["state"] == "done", info
     state.close()
+    procs.stop(sim, timeout=15.0)
+
+    rec = read_bag(bag)
+    assert len(rec.decisions) == info["moves"] > 20, (len(rec.decisions), info)
+    tmap, saved = TopoMap.load(map_dir)
+    ref = follow(rec, "office")
+    assert ref.ok and ref.done, (ref.matched, ref.decisions, ref.mismatches[:1])
+    g, h = tmap.graph, ref.explorer.map.graph
+    assert g.number_of_nodes() == h.number_of_nodes() == info["nodes"]
+    assert {tuple(sorted(e)) for e in g.edges} == {tuple(sorted(e)) for e in h.edges}
+    visits = [e["node"] for e in saved["explorer"]["log"]]
+    assert visits == [e["node"] for e in ref.explorer.log]
+    for n in h.nodes:
+        assert np.hypot(*(tmap.place(n).c[:2] - ref.explorer.map.place(n).c[:2])) < 0.01, n
+
+    # The closed loop: every driven move ends on its goal heading, a move that was not stopped
+    # at its goal distance (true poses from the emulator).
+    truth = [p for p, _ in scan_poses(rec)]
+    for d, a, b in zip(rec.decisions, truth[:-1], truth[1:]):
+        assert abs(math.remainder(b[2] - a[2] - d["dalpha"], 2 * math.pi)) < 0.02, d
+        if d["ok"]:
+            along = (b[0] - a[0]) * math.cos(b[2]) + (b[1] - a[1]) * math.sin(b[2])
+            assert abs(along - d["distance"]) < 0.05, (d, along)
+    # Odometry (what the map is built on) against the truth at every place.
+    est = np.array([e["pose"][:2] for e in saved["explorer"]["log"]])
+    assert np.hypot(*(est - np.array(truth)[: len(est), :2]).T).max() < 0.1
 
     # The rosbag recording replays offline to the same decisions (bubble-explore replay).
-    procs.stop(sim, timeout=15.0)
-    res = replay_bag(bag)
-    assert res.ok and res.decisions == MOVES, res.to_dict()
-    assert res.nodes == tmap.graph.number_of_nodes()
+    res = replay(rec)
+    assert res.ok and res.decisions == info["moves"], res.to_dict()
+    assert res.nodes == g.number_of_nodes()

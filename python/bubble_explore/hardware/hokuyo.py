@@ -427,6 +427,31 @@ def to_laser_scan(reply: ScipReply, params: HokuyoParams) -> LaserScanData:
     )
 
 
+class SensorClock:
+    """Host time (the arrival clock) of a sensor timestamp (ms, wrapping at 2^24): the timestamp
+    plus the smallest arrival delay seen, which grows by ``drift`` s/s so a slightly slower
+    sensor clock is followed. A scan is then dated by when it was taken, not when it arrived."""
+
+    def __init__(self, drift: float = 1e-4):
+        self.drift = drift
+        self.offset: float | None = None
+        self._last: tuple[int, float] | None = None  # (timestamp, arrival)
+        self._wraps = 0
+
+    def host_time(self, timestamp_ms: int, arrival: float) -> float:
+        if self._last is not None:
+            if timestamp_ms < self._last[0] - TIMESTAMP_WRAP // 2:
+                self._wraps += 1
+        t = (timestamp_ms + self._wraps * TIMESTAMP_WRAP) / 1000.0
+        sample = arrival - t
+        if self.offset is None:
+            self.offset = sample
+        else:
+            self.offset = min(self.offset + self.drift * (arrival - self._last[1]), sample)
+        self._last = (timestamp_ms, arrival)
+        return min(arrival, t + self.offset)
+
+
 def ranges_for_exploration(
     ranges: np.ndarray, range_min: float, range_max: float, no_echo_code: int = NO_ECHO_CODE
 ) -> np.ndarray:
@@ -506,7 +531,7 @@ class HokuyoClient:
         self.log = log or (lambda level, msg: None)
         self.params = HokuyoParams()
         self.version: dict = {}
-        self.on_scan = None  # callback(LaserScanData, host_time)
+        self.on_scan = None  # callback(LaserScanData, host_time): when it was taken (SensorClock)
         self.stream = ScipStream()
         self.connected = False
         self.connects = 0
@@ -577,6 +602,7 @@ class HokuyoClient:
             self.connects += 1
             self.log("info", f"hokuyo connected ({self.addr[0]}:{self.addr[1]}, {cmd.name})")
             last_scan = time.monotonic()
+            clock = SensorClock()
             poll_due = 0.0
             while not self._stop.is_set():
                 now = time.monotonic()
@@ -597,7 +623,8 @@ class HokuyoClient:
                         last_scan = time.monotonic()
                         self.scans += 1
                         if self.on_scan:
-                            self.on_scan(to_laser_scan(reply, self.params), last_scan)
+                            taken = clock.host_time(reply.timestamp, last_scan)
+                            self.on_scan(to_laser_scan(reply, self.params), taken)
                 if time.monotonic() - last_scan > self.scan_timeout:
                     raise TimeoutError(f"no valid scan for {self.scan_timeout} s")
         finally:

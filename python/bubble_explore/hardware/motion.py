@@ -5,9 +5,17 @@ callables a transport supplies — the latest odometry, the next laser scan, and
 — so the ROS node only wires topics to it:
 
 - ``sense()`` builds the omnidirectional bubble the thesis built with its 240 degree laser: a scan,
-  a turn in place by pi, a second scan, a turn back (:func:`omnidirectional_from_scans`).
+  a turn in place by pi, a second scan (:func:`omnidirectional_from_scans`); the next move turns
+  from there.
 - ``drive(dalpha, distance)`` rotates, then translates, closing the loop on odometry, stopping
   early for an obstacle ahead or when the base makes no progress (blocked).
+
+Odometry arrives late (a board streams at 20 Hz, then the transport), so a loop that stops when
+the last reading is on target overshoots by the speed times the delay. Both loops steer on the
+pose predicted for when the next command takes effect: the last reading moved on by the commands
+it does not show yet, those sent since its arrival less ``latency`` (the command's way to the
+base plus the reading's way back); they slow down on a constant-deceleration profile and stop
+within ``angle_tolerance`` / ``distance_tolerance`` of the goal.
 """
 
 from __future__ import annotations
@@ -15,6 +23,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -60,6 +69,36 @@ def omnidirectional_from_scans(
     return out
 
 
+def observation_from_scans(
+    first,
+    second,
+    turn: float,
+    n_pan: int = 1024,
+    max_range: float = 5.6,
+    sensor_height: float = 0.4,
+):
+    """The explorer's ``Observation`` (one tilt row, pans k 2 pi / n_pan) from two
+    :class:`Scan` s, the second taken after turning in place by ``turn`` (odometry)."""
+    from bubble_explore.bubble import Bubble, BubbleGrid
+    from bubble_explore.explorer import Observation
+
+    omni = omnidirectional_from_scans(
+        first.ranges, second.ranges, first.angle_min, first.increment,
+        turn % (2.0 * math.pi), n_pan,
+    )  # fmt: skip
+    ranges = omni[None, :]
+    grid = BubbleGrid(n_pan, 0.0, 0.0, 1)
+    pans = np.arange(n_pan) * (2.0 * math.pi / n_pan)
+    return Observation(
+        ranges,
+        pans,
+        np.zeros(1),
+        bubble=Bubble.from_ranges(ranges, grid),
+        max_range=max_range,
+        sensor_height=sensor_height,
+    )
+
+
 @dataclass
 class Scan:
     """A laser scan in metres with the exploration conventions (+inf open, NaN error)."""
@@ -67,7 +106,7 @@ class Scan:
     ranges: np.ndarray
     angle_min: float
     increment: float
-    stamp: float  # host monotonic time of arrival
+    stamp: float  # host monotonic time it was taken (the sensor's timestamp, see SensorClock)
 
 
 class Stopped(Exception):
@@ -77,7 +116,8 @@ class Stopped(Exception):
 class TurnScanBackend:
     """An explorer backend on a base driven by velocity commands (see the module docstring).
 
-    ``odom() -> (x, y, theta[, stamp])`` latest odometry (stamp: host clock time) or None;
+    ``odom() -> (x, y, theta[, stamp])`` latest odometry (stamp: host clock time of arrival) or
+    None;
     ``scan(after) -> Scan | None`` the newest scan that arrived after host time ``after`` (None
     if none yet); ``command(v, w)`` sends a velocity. ``paused`` / ``stopped`` are events a
     caller sets.
@@ -94,12 +134,13 @@ class TurnScanBackend:
         max_range: float = 5.6,
         robot_width: float = 0.52,
         stop_distance: float | None = None,
-        angle_tolerance: float = 0.015,
-        distance_tolerance: float = 0.02,
+        angle_tolerance: float = 0.002,
+        distance_tolerance: float = 0.002,
         rate: float = 50.0,
-        angular_decel: float = 10.0,
-        linear_decel: float = 4.0,
+        angular_decel: float = 8.0,
+        linear_decel: float = 3.0,
         settle: float = 0.1,
+        latency: float = 0.0,
         n_pan: int = 1024,
         odom_timeout: float = 0.5,
         clock: Callable[[], float] = time.monotonic,
@@ -113,13 +154,19 @@ class TurnScanBackend:
         )
         self.angle_tolerance, self.distance_tolerance = angle_tolerance, distance_tolerance
         self.period = 1.0 / rate
+        self.approach = 2.0 * self.period  # the final approach: exponential, time constant
         self.angular_decel, self.linear_decel = float(angular_decel), float(linear_decel)
         self.settle = settle
+        self.latency = float(latency)
+        self._sent: deque = deque(maxlen=500)  # (time, v, w) of the commands sent
+        self._still_since: float | None = None  # since when only stop was commanded
+        self._stamp: float | None = None  # arrival time of the last odometry reading
         self.n_pan = n_pan
         self.clock = clock
         self.paused = threading.Event()
         self.stopped = threading.Event()
         self.last_scan: Scan | None = None
+        self.last_turn: float | None = None
         self._ref_heading: float | None = None
         self._waited = 0.0
         self.odom_timeout = float(odom_timeout)
@@ -137,12 +184,36 @@ class TurnScanBackend:
         """On resume the base is wherever it stopped; odometry goes on from there."""
 
     # helpers
+    def _send(self, v: float, w: float) -> None:
+        now = self.clock()
+        if v != 0.0 or w != 0.0:
+            self._still_since = None
+        elif self._still_since is None:
+            self._still_since = now
+        self._sent.append((now, float(v), float(w)))
+        self.command(v, w)
+
+    def _predict(self, p: np.ndarray) -> np.ndarray:
+        """Reading ``p`` moved on by the commands it does not show yet (module docstring)."""
+        now = self.clock()
+        t = (now if self._stamp is None else self._stamp) - self.latency
+        x, y, th = (float(v) for v in p)
+        sent = list(self._sent)
+        for k, (tk, v, w) in enumerate(sent):
+            end = sent[k + 1][0] if k + 1 < len(sent) else now
+            dt = min(end, now) - max(tk, t)
+            if dt <= 0:
+                continue
+            mid = th + 0.5 * w * dt
+            x, y, th = x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), th + w * dt
+        return np.array([x, y, wrap(th)])
+
     def _tick(self) -> None:
         if self.stopped.is_set():
-            self.command(0.0, 0.0)
+            self._send(0.0, 0.0)
             raise Stopped()
         while self.paused.is_set():
-            self.command(0.0, 0.0)
+            self._send(0.0, 0.0)
             time.sleep(self.period)
             if self.stopped.is_set():
                 raise Stopped()
@@ -163,11 +234,12 @@ class TurnScanBackend:
             if p is not None and (len(p) < 4 or now - p[3] < self.odom_timeout):
                 if waiting:
                     self._waited += now - t0
+                self._stamp = float(p[3]) if len(p) >= 4 else None
                 return np.asarray(p[:3], dtype=float)
             if now - t0 > timeout:
                 raise TimeoutError("no odometry")
             waiting = True
-            self.command(0.0, 0.0)
+            self._send(0.0, 0.0)
             self._tick()
 
     def _next_scan(self, timeout: float = 60.0) -> Scan:
@@ -179,14 +251,15 @@ class TurnScanBackend:
                 return s
             if self.clock() - after > timeout:
                 raise TimeoutError("no laser scan")
-            self.command(0.0, 0.0)
+            self._send(0.0, 0.0)
             self._tick()
 
     def _stop_and_settle(self) -> None:
-        t0 = self.clock()
-        while self.clock() - t0 < self.settle:
-            self.command(0.0, 0.0)
+        """Command stop until the base has been told to stand still for ``settle`` seconds."""
+        self._send(0.0, 0.0)
+        while self.clock() - self._still_since < self.settle:
             self._tick()
+            self._send(0.0, 0.0)
 
     def rotate_to(self, target: float, timeout: float | None = None) -> float:
         """Turn in place to odometry heading ``target``; returns the heading reached."""
@@ -194,15 +267,18 @@ class TurnScanBackend:
         timeout = timeout or 4.0 + 3.0 * abs(wrap(target - th)) / self.max_angular
         t0 = self._now()
         while True:
-            th = self._pose()[2]
+            th = self._predict(self._pose())[2]
             err = wrap(target - th)
             if abs(err) < self.angle_tolerance or self._now() - t0 > timeout:
                 break
-            # Constant-deceleration profile with a floor, capped at the limit.
+            # Constant-deceleration profile, capped at the limit and at what reaches the goal
+            # in two periods (a command that takes effect late still stops short of it).
+            e = abs(err)
             w = math.copysign(
-                min(self.max_angular, max(0.1, math.sqrt(2.0 * self.angular_decel * abs(err)))), err
+                min(self.max_angular, math.sqrt(2.0 * self.angular_decel * e), e / self.approach),
+                err,
             )
-            self.command(0.0, w)
+            self._send(0.0, w)
             self._tick()
         self._stop_and_settle()
         return float(self._pose()[2])
@@ -220,80 +296,71 @@ class TurnScanBackend:
         ahead = (x > 0) & (np.hypot(x, y) < self.stop_distance)
         return bool(ahead.any())
 
-    def translate(self, distance: float) -> tuple[bool, float, str]:
-        """Drive ``distance`` metres straight ahead on odometry (holding the heading)."""
+    def translate(self, distance: float, heading: float | None = None) -> tuple[bool, float, str]:
+        """Drive ``distance`` metres straight along ``heading`` (default: the current one) on
+        odometry, holding that heading."""
         p0 = self._pose()
-        heading = p0[2]
+        heading = p0[2] if heading is None else float(heading)
         sign = 1.0 if distance >= 0 else -1.0
         goal = abs(distance)
         t0 = self._now()
         timeout = 5.0 + 3.0 * goal / self.max_linear
-        last_progress, last_d = t0, 0.0
+        last_progress, best = t0, goal
         ok, reason = True, ""
         while True:
-            p = self._pose()
+            p = self._predict(self._pose())
             d = sign * ((p[0] - p0[0]) * math.cos(heading) + (p[1] - p0[1]) * math.sin(heading))
-            left = goal - d
-            if left < self.distance_tolerance:
+            left = goal - d  # < 0: past the goal (a late command); it backs up onto it
+            if abs(left) < self.distance_tolerance:
                 break
             now = self._now()
-            if d > last_d + 0.02:
-                last_progress, last_d = now, d
+            if abs(left) < best - 0.02:
+                last_progress, best = now, abs(left)
             if now - last_progress > 1.5:
                 ok, reason = False, "collision"  # no progress: the base is blocked
                 break
             if now - t0 > timeout:
                 ok, reason = False, "timeout"
                 break
-            if sign > 0 and self._blocked_ahead():
+            if sign * left > 0 and self._blocked_ahead():
                 ok, reason = False, "obstacle"
                 break
-            v = sign * min(self.max_linear, max(0.05, math.sqrt(2.0 * self.linear_decel * left)))
+            e = abs(left)
+            v = sign * math.copysign(
+                min(self.max_linear, math.sqrt(2.0 * self.linear_decel * e), e / self.approach),
+                left,
+            )
             w = max(-self.max_angular, min(self.max_angular, 3.0 * wrap(heading - p[2])))
-            self.command(v, w)
+            self._send(v, w)
             self._tick()
         self._stop_and_settle()
         p = self._pose()
         return ok, float(math.hypot(p[0] - p0[0], p[1] - p0[1])), reason
 
     def sense(self):
-        from bubble_explore.bubble import Bubble, BubbleGrid
-        from bubble_explore.explorer import Observation
-
         self._stop_and_settle()
         th1 = self._pose()[2]
         self._ref_heading = th1  # the heading the bubble's pan 0 refers to
         s1 = self._next_scan()
         th2 = self.rotate_to(wrap(th1 + math.pi))
         s2 = self._next_scan()
-        self.rotate_to(th1)
-        turn = wrap(th2 - th1) % (2.0 * math.pi)
-        omni = omnidirectional_from_scans(
-            s1.ranges, s2.ranges, s1.angle_min, s1.increment, turn, self.n_pan
-        )
-        ranges = omni[None, :]
-        grid = BubbleGrid(self.n_pan, 0.0, 0.0, 1)
-        pans = np.arange(self.n_pan) * (2.0 * math.pi / self.n_pan)
-        bubble = Bubble.from_ranges(ranges, grid)
-        return Observation(
-            ranges,
-            pans,
-            np.zeros(1),
-            bubble=bubble,
-            max_range=self.max_range,
-            sensor_height=self.sensor_height,
+        # No turn back: the next move turns from here to its heading (measured from th1).
+        self.last_turn = wrap(th2 - th1)  # the half turn as odometry measured it
+        return observation_from_scans(
+            s1, s2, self.last_turn, self.n_pan, self.max_range, self.sensor_height
         )
 
     def drive(self, dalpha: float, distance: float):
         from bubble_explore.explorer import Motion
 
         t0 = self.clock()
-        # Measured from the heading of the last bubble (turning back after sensing leaves a small
-        # residual), and to the heading the base ends with (where the next bubble is taken).
+        # Measured from the heading of the last bubble's first scan (the base faces the other way
+        # after sensing), and to the heading the base ends with (where the next bubble is taken).
         th0 = self._ref_heading if self._ref_heading is not None else self._pose()[2]
-        self.rotate_to(wrap(th0 + dalpha))
+        goal = wrap(th0 + dalpha)
+        self.rotate_to(goal)
         p1 = self._pose()
-        ok, done, reason = self.translate(distance)
+        ok, done, reason = self.translate(distance, goal)
         if not ok and reason in ("collision", "obstacle") and distance > 0:
             # bumped (or about to): back off a little, so the next move can start
             self.translate(-min(0.3, max(done, 0.0) + 0.1))
