@@ -31,37 +31,61 @@ def _worlds():
     from bubble_explore import sim
 
     return [
-        # doors 1.5 m (the default 1 m leaves the 0.52 m Jaguar 24 cm a side with 10 % slip)
+        # doors 1.5 m (the default 1 m leaves the 0.52 m Jaguar 16 cm a side with 10 % slip, and
+        # the frontier baseline's inflated grid does not pass them at all: see office_1m)
         ("office", sim.office(door_width=1.5), {"step_m": 4.0}),
         ("webots_outdoor", sim.webots_outdoor(), {"step_m": 10.0}),
         ("planetary", sim.planetary(), {"step_m": 10.0, "max_moves": 250}),
+        ("office_1m", sim.office(), {"step_m": 4.0}),
     ]
+
+
+# the targets of the comparison (issue 6): coverage, path, compute, memory
+TARGETS = {"coverage_ratio": 0.95, "compute_speedup": 20.0, "memory_ratio": 10.0}
+
+
+def variant_config(variant: str, opts: dict):
+    """``default``: ``ExploreConfig()`` as shipped (beyond the thesis: openings, detours,
+    longest free range first, seen-ground pruning at 0.8), only the world's step length and
+    move limit set; ``thesis``: the thesis' rules alone (directions 3.2.1 without openings,
+    nu rho order, pruning 3.3.4 only, re-localization on arrival, a blocked back-track fails
+    its edge at once)."""
+    from bubble_explore.config import ExploreConfig
+
+    cfg = ExploreConfig()
+    cfg.explorer.step_m = opts["step_m"]
+    cfg.explorer.max_moves = opts.get("max_moves", 400)
+    cfg.frontier.max_goals = opts.get("max_moves", 400)
+    if variant == "thesis":
+        ex = cfg.explorer
+        ex.openings = False
+        ex.order = "utility"
+        ex.prune_seen = None
+        ex.relocalize = True
+        ex.detour_tries = 0
+    elif variant != "default":
+        raise ValueError(f"variant: unknown {variant!r}")
+    return cfg
+
+
+def meets_targets(r: dict) -> dict:
+    """Per target, whether the row meets it (the path target: the bubble explorer reaches 95 %
+    of the baseline's final true coverage on no longer a path than the baseline's)."""
+    q = r["ratios"]
+    p95 = r["bubble_path_to_95pct_of_baseline_m"]
+    out = {k: bool(q[k] >= v) for k, v in TARGETS.items()}
+    out["path"] = p95 is not None and p95 <= r["frontier"]["path_length_m"]
+    return out
 
 
 def run_compare(seed: int = 0) -> list:
     from bubble_explore.cli.explore import compare_one
-    from bubble_explore.config import ExploreConfig
 
     rows = []
     cache = {}  # the baseline does not depend on the variant: run it once per world
-    variants = ("thesis", "short", "short_m0.4")
+    variants = ("default", "thesis")
     for (name, world, opts), variant in [(w, v) for w in _worlds() for v in variants]:
-        cfg = ExploreConfig()
-        cfg.explorer.step_m = opts["step_m"]
-        # thesis: depth-first with the thesis' pruning (3.3.4), skip back-tracking, home at the
-        # end; short (beyond the thesis): also prune directions whose target would see ground
-        # 80 % seen already, back-track to the nearest node with an open direction, and stop
-        # when none is left (as the frontier explorer stops) instead of walking home
-        # short_m0.4: the same, stopping 0.4 m before obstacles instead of 0.6 m (doors and
-        # gaps next to a corridor become reachable)
-        if variant.startswith("short"):
-            cfg.explorer.prune_seen = 0.8
-            cfg.explorer.backtrack = "nearest"
-            cfg.explorer.return_home = False
-        if variant == "short_m0.4":
-            cfg.explorer.margin_m = 0.4
-        cfg.explorer.max_moves = opts.get("max_moves", 400)
-        cfg.frontier.max_goals = opts.get("max_moves", 400)
+        cfg = variant_config(variant, opts)
         t0 = time.perf_counter()
         r = compare_one(world, tuple(world.starts[0]), cfg, seed, curve_every=2,
                         frontier_cache=cache)  # fmt: skip
@@ -72,8 +96,9 @@ def run_compare(seed: int = 0) -> list:
         r["wall_s"] = time.perf_counter() - t0
         target = 0.95 * r["frontier"]["true_coverage_m2"]
         r["bubble_path_to_95pct_of_baseline_m"] = _path_to(r["curves"]["bubble"], target)
+        r["targets"] = meets_targets(r)
         rows.append(r)
-        print(f"compare {name}: {r['ratios']}", file=sys.stderr)
+        print(f"compare {name} {variant}: {r['ratios']} {r['targets']}", file=sys.stderr)
     return rows
 
 
@@ -180,17 +205,27 @@ def _md(res: dict) -> str:
         "Same world, start, robot (Jaguar 0.52 m wide, 10 % slip, 2 % encoder noise, backs off "
         "0.3 m after a bump), sensor (3D laser, 720 x 31, -30..0 deg, 30 m); frontier grid at "
         "0.1 m built at the true poses (perfect localization for the baseline). Map memory: "
-        "bubble map packed (TopoMap.pack: float32 poses, candidates and edges as small records, "
+        "bubble map packed (TopoMap.pack: float32 poses, candidates and edges as float16 records, "
         "uint8 log-scale Fourier descriptors; no range images); frontier: int8 cells of the "
         "known bounding box."
     )
     lines.append("")
     lines.append(
+        "Targets: cover ratio >= 0.95, bubble path to 95 % of the baseline's coverage <= the "
+        "baseline's path, compute >= 20x, memory >= 10x. Variants: `default` is "
+        "`ExploreConfig()` as shipped, with only the world's step length set (one configuration "
+        "for every world); `thesis` is the thesis' rules alone (no openings, nu rho order, "
+        "pruning 3.3.4 only, re-localization on arrival, no detours). `office_1m` is the "
+        "default office (1 m doors, 0.85 m clear): the baseline's inflated grid does not pass "
+        "its doors."
+    )
+    lines.append("")
+    lines.append(
         "| world | variant | step m | places | bubble cover | frontier cover | cover ratio | "
         "bubble path m | frontier path m | bubble path to last gain m | bubble path to 95 % of "
-        "baseline m | compute x | memory x |"
+        "baseline m | compute x | memory x | targets missed |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in res["compare"]:
         b, f, q = r["bubble"], r["frontier"], r["ratios"]
         p95 = r["bubble_path_to_95pct_of_baseline_m"]
@@ -200,7 +235,8 @@ def _md(res: dict) -> str:
             f"{q['coverage_ratio']:.3f} | {b['path_length_m']:.0f} | {f['path_length_m']:.0f} | "
             f"{r['bubble_path_to_last_new_place_m']:.0f} | "
             f"{'-' if p95 is None else f'{p95:.0f}'} | "
-            f"{q['compute_speedup']:.0f} | {q['memory_ratio']:.1f} |"
+            f"{q['compute_speedup']:.0f} | {q['memory_ratio']:.1f} | "
+            f"{', '.join(k for k, ok in r['targets'].items() if not ok) or 'none'} |"
         )
     lines += ["", "Per-start detail:", "", compare_table(res["compare"])]
     lines += ["## Table 3.1 (p2at_met-like set, nearest scan, 20 m steps)", ""]
