@@ -187,8 +187,8 @@ def landing(rec) -> dict:
             along = (b[0] - a[0]) * math.cos(b[2]) + (b[1] - a[1]) * math.sin(b[2])
             dd.append(abs(along - d["distance"]))
     return {
-        "heading_error_rad": {"max": max(dh), "mean": float(np.mean(dh))},
-        "distance_error_m": {"max": max(dd), "mean": float(np.mean(dd))},
+        "heading_error_rad": {"max": float(max(dh)), "mean": float(np.mean(dh))},
+        "distance_error_m": {"max": float(max(dd)), "mean": float(np.mean(dd))},
         "failed_moves": sum(not d["ok"] for d in rec.decisions),
     }
 
