@@ -1,6 +1,6 @@
 """Helpers of the ROS tests (the fixtures are in conftest.py): free ports, the environment that
-points rospack at ``ros1_driver/`` and the nodes at the venv's interpreter, child processes,
-topic recorders, and the pure-Python reference run of test 2.
+points rospack at ``ros1_driver/`` and the nodes at the venv's interpreter, child processes and
+topic recorders (test 2's pure-Python reference is ``bubble_explore.hardware.replay.follow``).
 
 ``ROS_PACKAGE_PATH`` points at ``ros1_driver/`` itself (rospack takes a folder holding a
 package.xml as that package, whatever the folder's name), and ``PATH`` starts with the venv's
@@ -117,42 +117,6 @@ class Topic:
 
     def close(self):
         self.sub.unregister()
-
-
-def explore_config(max_moves: int):
-    """The explorer's config as sim.launch gives it (config/explore.yaml), capped in moves."""
-    from bubble_explore.config import load_config
-
-    cfg = load_config(DRIVER / "config" / "explore.yaml")
-    cfg.explorer.max_moves = max_moves
-    return cfg
-
-
-def pure_python_run(world_name: str, start, max_moves: int, seed: int = 0):
-    """The same exploration without ROS: bubble_explore.explore with the simulator's Hokuyo
-    (noise off, as the emulator serves it by default)."""
-    from bubble_explore import sim
-    from bubble_explore.explorer import SimBackend, explore
-
-    cfg = explore_config(max_moves)
-    world = sim.GENERATORS[world_name](seed=seed)
-
-    def backend(w, s, c, sd):
-        b = SimBackend(w, s, c, sd, hokuyo=True)
-        b.sensor.noise = False
-        return b
-
-    return explore(world, starts=[start], seed=seed, config=cfg, backend_factory=backend)
-
-
-def same_structure(tmap, ref, tol: float = 0.35):
-    """Graphs equal in structure: the same places (in order, within ``tol`` metres) and edges."""
-    g, h = tmap.graph, ref.graph
-    assert g.number_of_nodes() == h.number_of_nodes(), (g.number_of_nodes(), h.number_of_nodes())
-    assert {tuple(sorted(e)) for e in g.edges} == {tuple(sorted(e)) for e in h.edges}
-    for n in h.nodes:
-        a, b = tmap.place(n).c, ref.place(n).c
-        assert abs(a[0] - b[0]) < tol and abs(a[1] - b[1]) < tol, (n, a, b)
 
 
 KEEP_PARAMS = ("/rosdistro", "/rosversion", "/run_id", "/roslaunch")
