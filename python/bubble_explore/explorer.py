@@ -252,7 +252,7 @@ def obstacle_mask(obs: Observation, config: ExploreConfig) -> np.ndarray:
 def _obstacle_mask(obs: Observation, robot) -> np.ndarray:
     r = obs.ranges
     finite = np.isfinite(r)
-    tilt = np.broadcast_to(obs.tilts[:, None], r.shape)
+    tilt = obs.tilts[:, None]  # cos and sin once per parallel
     with np.errstate(invalid="ignore"):
         dh = np.where(finite, r * np.cos(tilt), np.nan)
         z = np.where(finite, obs.sensor_height + r * np.sin(tilt), np.nan)
@@ -302,15 +302,52 @@ def free_range(obs: Observation, pan: float, config: ExploreConfig, obstacles=No
 def free_ranges(obs: Observation, pans, config: ExploreConfig, obstacles=None) -> np.ndarray:
     """:func:`free_range` for many pans at once (robot frame, rad): one value per pan."""
     pans = np.asarray(pans, dtype=np.float64).reshape(-1)
-    d = obstacle_profile(obs, config, obstacles)
+    robot = config.robot
+    cache = obs.__dict__.setdefault("_cache", {})
+    own = obstacles is None or obstacles is cache.get(
+        ("mask", robot.max_step_height_m, robot.max_slope_deg)
+    )
+    if not own:
+        return _free_ranges(obs, pans, obstacle_profile(obs, config, obstacles), robot.width_m)
+    # the bubble's own mask: its finite profile once, and each pan's free range once (the
+    # same pans are asked for again by the directions, the openings and the decisions)
+    key = ("free", robot.max_step_height_m, robot.max_slope_deg, robot.width_m)
+    memo = cache.get(key)
+    if memo is None:
+        d = obstacle_profile(obs, config)
+        keep = np.isfinite(d)
+        memo = cache[key] = ({}, d[keep], obs.pans[keep])
+    done, d, pg = memo
+    out = np.empty(pans.size)
+    todo = []
+    for n, p in enumerate(pans.tolist()):
+        v = done.get(p)
+        if v is None:
+            todo.append(n)
+        else:
+            out[n] = v
+    if todo:
+        ask = pans[todo]
+        if d.size:
+            got = _free_ranges_of(ask, d, pg, robot.width_m)
+        else:
+            got = np.full(ask.size, math.inf)
+        out[todo] = got
+        done.update(zip(ask.tolist(), got.tolist()))
+    return out
+
+
+def _free_ranges(obs, pans, d, width):
     keep = np.isfinite(d)
-    out = np.full(pans.size, math.inf)
     if not keep.any():
-        return out
-    d, pg = d[keep], obs.pans[keep]
+        return np.full(pans.size, math.inf)
+    return _free_ranges_of(pans, d[keep], obs.pans[keep], width)
+
+
+def _free_ranges_of(pans, d, pg, width):
     delta = pg[None, :] - pans[:, None]
     fwd = d * np.cos(delta)
-    sel = (fwd > 0.05) & (np.abs(d * np.sin(delta)) < 0.5 * config.robot.width_m)
+    sel = (fwd > 0.05) & (np.abs(d * np.sin(delta)) < 0.5 * width)
     fwd = np.where(sel, fwd, np.inf)
     return fwd.min(axis=1)
 
@@ -365,8 +402,9 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
     if falls.size == 0:
         return []
     out = []
+    cp, sp = np.cos(pans), np.sin(pans)  # once per bubble, for every gap
     with np.errstate(invalid="ignore"):  # inf x 0 where a column has no obstacle
-        px, py = dh * np.cos(pans), dh * np.sin(pans)
+        px, py = dh * cp, dh * sp
     for k in np.nonzero(rise)[0]:
         after = (falls - k) % n if circular else falls - k
         js = falls[np.argsort(after)]
@@ -379,14 +417,17 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
                 break
             if not (min_w <= wj <= ex.opening_max_m):
                 continue
-            o = _opening(obs, config, obstacles, dh, int(k), int(j), n, step, min_w)
+            o = _opening(obs, config, obstacles, dh, int(k), int(j), n, step, min_w, cp, sp)
             if o is not None:
                 out.append(o)
                 break
     # a gap seen edge-on: a wall whose returns jump along its own line (the door's inside is
     # hidden); it cannot be crossed from here, but a move along the wall can stop abeam of it
     xy = np.column_stack([px, py])
-    for k in np.nonzero(rise | fall)[0]:
+    with np.errstate(invalid="ignore"):  # flank to flank of every jump (NaN: not finite)
+        wk = np.hypot(px[nxt] - px, py[nxt] - py)
+    edge = (rise | fall) & (wk >= min_w - 1e-9) & (wk <= ex.opening_max_m + 1e-9)
+    for k in np.nonzero(edge)[0]:
         idx = (np.arange(k - 2, k + 4) % n) if circular else np.arange(k - 2, k + 4)
         if idx.min() < 0 or idx.max() >= n or not np.all(np.isfinite(dh[idx])):
             continue
@@ -412,8 +453,9 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
     return out
 
 
-def _opening(obs, config, obstacles, dh, k, j, n, step, min_w):
-    """The gap between flank pans k and j + 1 (see :func:`find_openings`), or None."""
+def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
+    """The gap between flank pans k and j + 1 (see :func:`find_openings`), or None; ``cp``,
+    ``sp``: cos and sin of the bubble's pans."""
     pans = obs.pans
     run = np.arange(k + 1, j + 1 if j >= k else j + 1 + n) % n
     jr = (j + 1) % n
@@ -431,7 +473,7 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w):
     if h < 0.05:
         return None
     # each ray of the gap meets the gap's line at h / (n . u): nothing nearer, some beyond
-    un = nrm[0] * np.cos(pans[run]) + nrm[1] * np.sin(pans[run])
+    un = nrm[0] * cp[run] + nrm[1] * sp[run]
     with np.errstate(divide="ignore", invalid="ignore"):
         line = np.where(un > 1e-6, h / un, np.inf)
     d = dh[run]
@@ -450,17 +492,25 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w):
         fr = free_ranges(obs, tp, config, obstacles)
         ok = np.nonzero(fr - ex.margin_m >= cross + 0.3)[0]
     k = int(ok[0]) if ok.size else 0
-    depth = float(np.median(np.minimum(d, obs.max_range)))
+    depth = _median(np.minimum(d, obs.max_range).tolist())
     # in a wall: the returns beside the gap (3 pans each side) lie on the gap's line
     side = np.concatenate([np.arange(k - 3, k), np.arange(jr + 1, jr + 4)]) % n
     sd = dh[side]
     wall = bool(np.all(np.isfinite(sd)))
     if wall:
-        sp = np.column_stack([sd * np.cos(pans[side]), sd * np.sin(pans[side])]) - pl
-        wall = bool(np.max(np.abs(sp @ nrm)) <= 0.1)
+        q = np.column_stack([sd * cp[side], sd * sp[side]]) - pl
+        wall = bool(np.max(np.abs(q @ nrm)) <= 0.1)
     return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,
                    depth, mid, float(tp[k]), float(dist[k]), float(cross[k]),
                    bool(ok.size), nrm, wall)  # fmt: skip
+
+
+def _median(v: list) -> float:
+    """np.median of a short list of floats (no NaN), without numpy's overhead: the middle
+    value, or the mean of the two middle ones."""
+    v = sorted(v)
+    m = len(v) // 2
+    return float(v[m]) if len(v) % 2 else float((v[m - 1] + v[m]) / 2.0)
 
 
 def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | None:
@@ -469,15 +519,12 @@ def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | Non
     Downward cells hit the ground at r cos(f2); +inf cells count as the max-range circle (for
     a downward parallel: where the ray would meet flat ground); NaN pans are left out."""
     r = obs.ranges
-    usable = [
-        j for j in range(r.shape[0]) if obs.tilts[j] <= 1e-9 and np.isfinite(r[j]).mean() > 0.3
-    ]
-    usable += [
-        j for j in range(r.shape[0]) if obs.tilts[j] <= 1e-9 and (~np.isnan(r[j])).mean() > 0.5
-    ]
-    if not usable:
+    down = obs.tilts <= 1e-9
+    usable = np.flatnonzero(down & (np.isfinite(r).mean(axis=1) > 0.3))
+    usable = np.union1d(usable, np.flatnonzero(down & ((~np.isnan(r)).mean(axis=1) > 0.5)))
+    if not usable.size:
         return None
-    j = max(usable)
+    j = int(usable.max())
     row = r[j].copy()
     t = obs.tilts[j]
     open_d = obs.max_range * math.cos(t)
@@ -581,7 +628,8 @@ class Explorer:
         self._reopened = 0  # times failed driven edges were tried again (way home cut off)
         self._recenter: int | None = None  # node the robot last moved back onto
         if self.config.explorer.detour_tries > 0:
-            import scipy.sparse.csgraph  # noqa: F401  (the detour's planner; imported once here)
+            import scipy.ndimage  # noqa: F401  (the detour's planner; imported once here)
+            import scipy.sparse.csgraph  # noqa: F401
         self._last_obs: Observation | None = None
 
     # building places
@@ -1075,16 +1123,29 @@ class Explorer:
             path.append(k)
             k = int(pred[k])
         sight = free | (clear > half_w + 0.02)
-        for k in path:  # from the far end: the farthest point in straight sight, in reach
+        # from the far end: the farthest point in straight sight, in reach; the sight lines of
+        # all the points in reach sampled at once (np.linspace(0, p, q) per point: i p / (q - 1)
+        # with the last sample p itself)
+        legs = []
+        for k in path:
             px, py = (cx[k] - i0) * cell, (cy[k] - j0) * cell
             d = math.hypot(px, py)
-            if d > ex.detour_m or d < ex.min_step_m:
-                continue
-            q = max(2, int(d / (0.5 * cell)))
-            sx = np.round(np.linspace(0, px, q) / cell).astype(int) + i0
-            sy = np.round(np.linspace(0, py, q) / cell).astype(int) + j0
-            if sight[sx, sy].all():
-                return wrap_angle(self.pose[2] + math.atan2(py, px)), float(d)
+            if ex.min_step_m <= d <= ex.detour_m:
+                legs.append((px, py, d, max(2, int(d / (0.5 * cell)))))
+        if not legs:
+            return None, None
+        px, py, d, q = (np.array(v) for v in zip(*legs))
+        first = np.concatenate([[0], np.cumsum(q)[:-1]])
+        last = first + q - 1
+        i = np.arange(int(q.sum())) - np.repeat(first, q)
+        lx, ly = i * np.repeat(px / (q - 1), q), i * np.repeat(py / (q - 1), q)
+        lx[last], ly[last] = px, py
+        sx = np.round(lx / cell).astype(int) + i0
+        sy = np.round(ly / cell).astype(int) + j0
+        ok = np.flatnonzero(np.logical_and.reduceat(sight[sx, sy], first))
+        if ok.size:
+            k = int(ok[0])
+            return wrap_angle(self.pose[2] + math.atan2(py[k], px[k])), float(d[k])
         return None, None
 
     def _give_up_edge(self, a: int, b: int) -> None:
