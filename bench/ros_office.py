@@ -103,6 +103,7 @@ def ros_run(max_moves: int, timeout: float, work: Path):
         *(f"{k}:={v}" for k, v in SPEED.items()),
         f"max_moves:={max_moves}",
         f"map_dir:={map_dir}",
+        "autostart:=false",
         "record:=true",
         f"bag:={bag}",
     ]
@@ -129,6 +130,19 @@ def ros_run(max_moves: int, timeout: float, work: Path):
         launch = subprocess.Popen(
             cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
         )
+        # Start once the bag records the truth and the explorer's records (the first bubble too).
+        cmd_pub = rospy.Publisher("/robot_0/explorer/command", String, queue_size=5)
+        master = rosgraph.Master("/bench_ros_office")
+        wanted = {f"/robot_0/{t}" for t in ("ground_truth", "explorer/sensed", "explorer/decision")}
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60.0:
+            subs = {t for t, nodes in master.getSystemState()[1] if "/record" in nodes}
+            if wanted <= subs and info.get("state") == "waiting":
+                break
+            time.sleep(0.2)
+        while info.get("state") == "waiting" and time.monotonic() - t0 < 90.0:
+            cmd_pub.publish(String(data="start"))
+            time.sleep(0.5)
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
             time.sleep(0.5)

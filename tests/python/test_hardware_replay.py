@@ -190,3 +190,25 @@ def test_ros_scan_is_the_laser_scan_the_explorer_receives():
     p = HokuyoParams()
     assert s.angle_min == float(np.float32(p.step_angle(p.amin)))
     assert s.increment == float(np.float32(2 * np.pi / p.ares))
+
+
+def test_scan_poses_from_the_sensed_records():
+    from bubble_explore.hardware.replay import Recording, scan_poses
+
+    rows, stamp = _truth_rows()
+    t_end = rows[-1][0]
+    rec = Recording("/robot_0", truth=rows, config={"start_pose": [1.0, 0.0, 0.0]})
+    rec.decisions = [{"move": 1, "stamp": stamp}]
+    # each bubble's record follows its second scan, the base still at rest there
+    rec.sensed = [{"bubble": 0, "stamp": 0.5}, {"bubble": 1, "stamp": t_end - 0.05}]
+    (a1, a2), (b1, b2) = scan_poses(rec)
+    np.testing.assert_allclose(a1, (1.0, 0.0, 0.0))
+    np.testing.assert_allclose(a2, (1.0, 0.0, np.pi - 0.003))
+    np.testing.assert_allclose(b1, (4.0, 0.01, 0.002))
+    np.testing.assert_allclose(b2, (4.0, 0.01, -np.pi + 0.004))
+    rec.truth = rows[15:]  # began during the first half turn: the start pose is the first scan's
+    (a1, a2), _ = scan_poses(rec)
+    np.testing.assert_allclose(a1, (1.0, 0.0, 0.0))
+    rec.truth = rows[35:]  # began after the first bubble: not in the recording
+    with pytest.raises(ValueError, match="bubble 0: the base was not at rest"):
+        scan_poses(rec)

@@ -28,6 +28,7 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
     from std_msgs.msg import String
 
     state = Topic(rosnode, "/robot_0/explorer/state", String)
+    cmd = rosnode.Publisher("/robot_0/explorer/command", String, queue_size=5)
     map_dir = tmp_path / "map"
     bag = tmp_path / "run.bag"
     sim = procs.start(
@@ -39,18 +40,35 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
         f"hokuyo_port:={free_port()}",
         *FAST,
         f"map_dir:={map_dir}",
+        "autostart:=false",
         "record:=true",
         f"bag:={bag}",
     )
 
-    def finished():
-        return state.msg is not None and json.loads(state.msg.data)["state"] in (
-            "done",
-            "max_moves",
-            "failed",
-        )
+    # Start once the bag records the truth and the explorer's records (the first bubble too).
+    import rosgraph
 
-    assert wait_for(finished, 420.0, step=0.5), procs.log("sim")[-3000:]
+    master = rosgraph.Master("/pytest_e2e")
+    wanted = {f"/robot_0/{t}" for t in ("ground_truth", "explorer/sensed", "explorer/decision")}
+
+    def recording():
+        subs = {t for t, nodes in master.getSystemState()[1] if "/record" in nodes}
+        return wanted <= subs
+
+    def state_is(*names):
+        return state.msg is not None and json.loads(state.msg.data)["state"] in names
+
+    assert wait_for(lambda: recording() and state_is("waiting"), 60.0), procs.log("sim")[-3000:]
+
+    def started():
+        cmd.publish(String(data="start"))
+        return wait_for(lambda: not state_is("waiting"), 1.0)
+
+    assert wait_for(started, 30.0, step=0.1), procs.log("sim")[-3000:]
+
+    assert wait_for(lambda: state_is("done", "max_moves", "failed"), 420.0, step=0.5), procs.log(
+        "sim"
+    )[-3000:]
     info = json.loads(state.msg.data)
     assert info["state"] == "done", info
     state.close()

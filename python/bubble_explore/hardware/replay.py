@@ -212,39 +212,56 @@ def rest_intervals(truth) -> list:
 def scan_poses(rec: Recording, window: float = 0.08) -> list:
     """The true poses (x, y, yaw) of the two scans of every recorded bubble, from the emulator's
     ground truth: [(first, second)] for the start and after each move. The explorer publishes a
-    move once the base has settled and before it senses, so the first scan is taken where the
-    base rests at the move's ``stamp`` (within ``window`` s), the second at its next rest, after
-    the half turn. ValueError when the bag has no ground truth or a move no such rests."""
+    bubble's ``sensed`` record right after its second scan, with the base still at rest there
+    (within ``window`` s of the stamp), and the first scan is the rest before, a half turn away;
+    the start pose stands in for the first when the recording began after it. Recordings without
+    ``sensed`` pair the rest at each move's ``stamp`` (the first scan) with the next one.
+    ValueError when the bag has no ground truth or a bubble no such rests."""
     if not rec.truth:
         raise ValueError(
             f"bag: no {rec.namespace}/ground_truth (an emulator run, sim.launch record:=true)"
         )
     rests = rest_intervals(rec.truth)
-    if len(rests) < 2:
-        raise ValueError("ground truth: the base never rested twice (no bubble recorded)")
+    if not rests:
+        raise ValueError("ground truth: the base never rested (no bubble recorded)")
+    start = np.asarray(rec.config["start_pose"] if rec.config else (0.0, 0.0, 0.0), dtype=float)
 
-    def pair(i, what):
-        if i + 1 >= len(rests):
-            raise ValueError(f"{what}: no rest after the first scan's (the recording ends)")
-        p1, p2 = rests[i][2], rests[i + 1][2]
+    def at(t, what):
+        near = [i for i, (t0, t1, _) in enumerate(rests) if t0 - window <= t <= t1 + window]
+        if not near:
+            raise ValueError(f"{what}: the base was not at rest within {window} s of its stamp")
+        return near[-1]
+
+    def half_turn(p1, p2, what):
         if abs(abs(math.remainder(p2[2] - p1[2], 2 * math.pi)) - math.pi) > 0.3:
             raise ValueError(f"{what}: the base did not turn half round between its scans")
         return p1, p2
 
-    start = np.asarray(rec.config["start_pose"] if rec.config else (0.0, 0.0, 0.0), dtype=float)
+    out = []
+    if rec.sensed:
+        for k, e in enumerate(rec.sensed[: len(rec.decisions) + 1]):
+            what = f"bubble {k}"
+            j = at(e["stamp"], what)
+            if j == 0 and k > 0:
+                raise ValueError(f"{what}: no rest before its second scan (the recording ends)")
+            p1 = rests[j - 1][2] if j > 0 else start  # recording began between the scans
+            out.append(half_turn(p1, rests[j][2], what))
+        return out
+
+    def pair(i, what):
+        if i + 1 >= len(rests):
+            raise ValueError(f"{what}: no rest after the first scan's (the recording ends)")
+        return half_turn(rests[i][2], rests[i + 1][2], what)
+
     if abs(math.remainder(rests[0][2][2] - start[2], 2 * math.pi)) > 0.5 * math.pi:
-        out = [(start, rests[0][2])]  # recording began after the first scan (at the start pose)
+        out = [half_turn(start, rests[0][2], "start")]  # recording began after the first scan
     else:
         out = [pair(0, "start")]
     for d in rec.decisions:
         what = f"decision {d.get('move')}"
         if "stamp" not in d:
             raise ValueError(f"{what}: no stamp (recorded by an older explorer)")
-        t = d["stamp"]
-        near = [i for i, (t0, t1, _) in enumerate(rests) if t0 - window <= t <= t1 + window]
-        if not near:
-            raise ValueError(f"{what}: the base was not at rest within {window} s of its stamp")
-        out.append(pair(near[-1], what))
+        out.append(pair(at(d["stamp"], what), what))
     return out
 
 
