@@ -12,4 +12,5 @@ PYBIND11_MODULE(_core, m) {
     bubble::py::bind_directions(m);
     bubble::py::bind_alignment(m);
     bubble::py::bind_raycast(m);
+    bubble::py::bind_openings(m);
 }

@@ -245,11 +245,24 @@ def obstacle_mask(obs: Observation, config: ExploreConfig) -> np.ndarray:
     key = ("mask", robot.max_step_height_m, robot.max_slope_deg)
     cache = obs.__dict__.setdefault("_cache", {})
     if key not in cache:
-        cache[key] = _obstacle_mask(obs, robot)
+        cache[key], profile = _obstacle_mask(obs, robot)
+        cache[("profile",) + key[1:]] = profile
     return cache[key]
 
 
-def _obstacle_mask(obs: Observation, robot) -> np.ndarray:
+def _obstacle_mask(obs: Observation, robot) -> tuple:
+    """(mask, profile) of :func:`obstacle_mask` and :func:`obstacle_profile`, by the C++ core
+    (bubble/openings.hpp: the same operations as :func:`_obstacle_mask_numpy`, bit for bit)."""
+    from bubble_explore import _core
+
+    t = np.ascontiguousarray(obs.tilts, dtype=np.float64)
+    slope = math.tan(math.radians(robot.max_slope_deg))
+    return _core._obstacle_mask(obs.ranges, t, np.cos(t), np.sin(t), float(obs.sensor_height),
+                                float(robot.max_step_height_m), slope)  # fmt: skip
+
+
+def _obstacle_mask_numpy(obs: Observation, robot) -> np.ndarray:
+    """The reference of :func:`_obstacle_mask`'s mask (numpy)."""
     r = obs.ranges
     finite = np.isfinite(r)
     tilt = obs.tilts[:, None]  # cos and sin once per parallel
@@ -345,6 +358,15 @@ def _free_ranges(obs, pans, d, width):
 
 
 def _free_ranges_of(pans, d, pg, width):
+    """Free range per pan from the finite profile points (``d`` m along ``pg``), by the C++
+    core (bubble/openings.hpp: bit for bit :func:`_free_ranges_numpy`)."""
+    from bubble_explore import _core
+
+    return _core._free_ranges(pans, d, pg, 0.5 * width)
+
+
+def _free_ranges_numpy(pans, d, pg, width):
+    """The reference of :func:`_free_ranges_of` (numpy)."""
     delta = pg[None, :] - pans[:, None]
     fwd = d * np.cos(delta)
     sel = (fwd > 0.05) & (np.abs(d * np.sin(delta)) < 0.5 * width)

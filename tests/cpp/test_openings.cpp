@@ -1,0 +1,101 @@
+// The explorer's per-bubble obstacle geometry (openings.hpp) on analytic scenes: a flat floor
+// seen from sensor_height, a vertical wall, and random profiles against the brute-force formula.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <vector>
+
+#include "bubble/openings.hpp"
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+struct Scene {
+    std::size_t n_tilt = 31, n_pan = 72;
+    double h = 0.6;
+    std::vector<double> tilt, c, s, r;
+    // floor z = -h everywhere; a wall at horizontal distance wall_d in pans |pan| < 30 deg
+    explicit Scene(double wall_d) {
+        for (std::size_t i = 0; i < n_tilt; ++i) {
+            tilt.push_back(-M_PI / 6 + (M_PI / 6) * static_cast<double>(i) / (n_tilt - 1));
+            c.push_back(std::cos(tilt.back()));
+            s.push_back(std::sin(tilt.back()));
+        }
+        for (std::size_t i = 0; i < n_tilt; ++i) {
+            for (std::size_t j = 0; j < n_pan; ++j) {
+                const double pan = -M_PI + 2 * M_PI * static_cast<double>(j) / n_pan;
+                double range = tilt[i] < -1e-9 ? h / -s[i] : kInf;  // floor hit
+                if (std::fabs(pan) < M_PI / 6 && wall_d / c[i] < range) range = wall_d / c[i];
+                r.push_back(range > 30.0 ? kInf : range);
+            }
+        }
+    }
+};
+
+TEST(ObstacleMask, FlatFloorHasNoObstacle) {
+    Scene sc(kInf);
+    std::vector<std::uint8_t> mask(sc.r.size());
+    std::vector<double> prof(sc.n_pan);
+    bubble::ObstacleMask(sc.r.data(), sc.n_tilt, sc.n_pan, sc.tilt.data(), sc.c.data(), sc.s.data(),
+                         sc.h, 0.1, std::tan(20 * M_PI / 180), mask.data(), prof.data());
+    for (auto v : mask) EXPECT_EQ(v, 0);
+    for (double p : prof) EXPECT_TRUE(std::isinf(p));
+}
+
+TEST(ObstacleMask, WallAheadIsTheProfile) {
+    Scene sc(3.0);
+    std::vector<std::uint8_t> mask(sc.r.size());
+    std::vector<double> prof(sc.n_pan);
+    bubble::ObstacleMask(sc.r.data(), sc.n_tilt, sc.n_pan, sc.tilt.data(), sc.c.data(), sc.s.data(),
+                         sc.h, 0.1, std::tan(20 * M_PI / 180), mask.data(), prof.data());
+    for (std::size_t j = 0; j < sc.n_pan; ++j) {
+        const double pan = -M_PI + 2 * M_PI * static_cast<double>(j) / sc.n_pan;
+        if (std::fabs(pan) < M_PI / 6 - 1e-9) {
+            EXPECT_NEAR(prof[j], 3.0, 1e-9) << "pan " << pan;
+            EXPECT_EQ(mask[(sc.n_tilt - 1) * sc.n_pan + j], 1);  // horizontal ray hits the wall
+        } else {
+            EXPECT_TRUE(std::isinf(prof[j])) << "pan " << pan;
+        }
+    }
+}
+
+TEST(FreeRanges, WallAheadBehindAndBeside) {
+    // points 2 m ahead (pan 0), 1 m behind (pan pi) and 1 m to the left (pan pi / 2)
+    std::vector<double> d = {2.0, 1.0, 1.0}, pg = {0.0, M_PI, M_PI / 2};
+    std::vector<double> pans = {0.0, M_PI, 0.1, M_PI / 2, -M_PI / 2, 2 * M_PI, 0.2};
+    auto fr = bubble::FreeRanges(pans.data(), pans.size(), d.data(), pg.data(), d.size(), 0.26);
+    EXPECT_DOUBLE_EQ(fr[0], 2.0);                    // straight at the wall
+    EXPECT_DOUBLE_EQ(fr[1], 1.0);                    // the point behind, looked at (wrap: pi)
+    EXPECT_NEAR(fr[2], 2.0 * std::cos(0.1), 1e-12);  // 0.2 m off: inside 0.26 m
+    EXPECT_DOUBLE_EQ(fr[3], 1.0);
+    EXPECT_TRUE(std::isinf(fr[4]));  // nothing to the right
+    EXPECT_DOUBLE_EQ(fr[5], 2.0);    // 2 pi is pan 0
+    EXPECT_TRUE(std::isinf(fr[6]));  // 0.4 m off: the corridor passes it
+}
+
+TEST(FreeRanges, MatchesTheBruteForceFormulaExactly) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> ang(-M_PI, M_PI), dist(0.05, 30.0), q(-8.0, 8.0);
+    std::vector<double> d(720), pg(720), pans(400);
+    for (std::size_t i = 0; i < d.size(); ++i) {
+        d[i] = dist(rng);
+        pg[i] = ang(rng);
+    }
+    for (double& p : pans) p = q(rng);
+    const double hw = 0.26;
+    auto fr = bubble::FreeRanges(pans.data(), pans.size(), d.data(), pg.data(), d.size(), hw);
+    for (std::size_t p = 0; p < pans.size(); ++p) {
+        double best = kInf;
+        for (std::size_t i = 0; i < d.size(); ++i) {
+            const double delta = pg[i] - pans[p];
+            const double fwd = d[i] * std::cos(delta);
+            if (fwd > 0.05 && std::fabs(d[i] * std::sin(delta)) < hw && fwd < best) best = fwd;
+        }
+        EXPECT_EQ(fr[p], best) << "pan " << pans[p];  // bit-identical, not merely close
+    }
+}
+
+}  // namespace
