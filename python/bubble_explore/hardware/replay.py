@@ -227,10 +227,12 @@ def scan_poses(rec: Recording, window: float = 0.08) -> list:
     start = np.asarray(rec.config["start_pose"] if rec.config else (0.0, 0.0, 0.0), dtype=float)
 
     def at(t, what):
-        near = [i for i, (t0, t1, _) in enumerate(rests) if t0 - window <= t <= t1 + window]
-        if not near:
+        # the rest holding the stamp, else the nearest one (sampling may miss its ends)
+        gap = [max(t0 - t, t - t1, 0.0) for t0, t1, _ in rests]
+        i = int(np.argmin(gap))
+        if gap[i] > window:
             raise ValueError(f"{what}: the base was not at rest within {window} s of its stamp")
-        return near[-1]
+        return i
 
     def half_turn(p1, p2, what):
         if abs(abs(math.remainder(p2[2] - p1[2], 2 * math.pi)) - math.pi) > 0.3:
