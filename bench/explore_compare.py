@@ -5,8 +5,9 @@ All runs in one process, same worlds, same robot and sensor, same starts and see
 ``bench/results/explore_compare.json`` and ``.md``.
 
 - compare: per world, true coverage (simulator visibility), path length, compute per decision
-  (bubble: directions + map update + depth-first decision, pose correction timed apart; frontier:
-  grid update + frontier search + Dijkstra), map memory (bubble: places' poses, candidates,
+  (bubble: directions + openings + map update + depth-first decision, the first place's
+  included, pose correction timed apart; frontier: grid update + frontier search + Dijkstra;
+  each the best of REPEATS identical seeded runs), map memory (bubble: places' poses, candidates,
   descriptors, edges; frontier: int8 cells of the known bounding box at 0.1 m).
 - loop closure: one drifting run (10 % slip, 5 % encoder noise, no pose correction) recorded
   once; its sequence of bases replayed through the node assigner (3.15) with and without the
@@ -89,6 +90,7 @@ def run_compare(seed: int = 0) -> list:
         t0 = time.perf_counter()
         r = compare_one(world, tuple(world.starts[0]), cfg, seed, curve_every=2,
                         frontier_cache=cache)  # fmt: skip
+        _best_of(r, world, tuple(world.starts[0]), cfg, seed, cache)
         r["world"] = name
         r["variant"] = variant
         r["step_m"] = opts["step_m"]
@@ -100,6 +102,42 @@ def run_compare(seed: int = 0) -> list:
         rows.append(r)
         print(f"compare {name} {variant}: {r['ratios']} {r['targets']}", file=sys.stderr)
     return rows
+
+
+REPEATS = 5  # compute per decision: best of this many runs of each side (deterministic runs)
+
+
+def _best_of(r: dict, world, start, cfg, seed: int, cache: dict) -> None:
+    """Compute per decision as the best of REPEATS identical runs per side (the machine is
+    shared: the least disturbed run), same scope as compare_one: bubble, every place's
+    directions, openings, descriptor and assignment plus every decision (pose correction
+    apart); frontier, every grid update (ray-trace clearing) plus every decision (inflation,
+    frontier search, Dijkstra, path). The runs are seeded: their maps and paths are the same."""
+    from bubble_explore.explorer import SimBackend, explore
+    from bubble_explore.frontier import run_frontier
+
+    def bubble_once():
+        ex = explore(world, starts=[start], seed=seed, config=cfg).runs[0].explorer
+        n = max(len(ex.update_s), 1)
+        return float(np.mean(ex.decision_s) + (sum(ex.update_s) - sum(ex.correct_s)) / n)
+
+    def frontier_once():
+        be = SimBackend(world, start, cfg, seed, hokuyo=cfg.sensor.mode == "hokuyo")
+        fr = run_frontier(cfg, be, world.bounds, start, seed=seed)
+        return float(np.mean(fr.decision_s) + np.mean(fr.update_s))
+
+    b_runs = [r["bubble"]["compute_per_decision_s"]]
+    b_runs += [bubble_once() for _ in range(REPEATS - 1)]
+    key = ("timing", id(world), tuple(start), seed)
+    if key not in cache:
+        f_runs = [r["frontier"]["compute_per_decision_s"]]
+        cache[key] = f_runs + [frontier_once() for _ in range(REPEATS - 1)]
+    f_runs = cache[key]
+    r["bubble"]["compute_per_decision_runs_s"] = b_runs
+    r["frontier"]["compute_per_decision_runs_s"] = f_runs
+    r["bubble"]["compute_per_decision_s"] = min(b_runs)
+    r["frontier"]["compute_per_decision_s"] = min(f_runs)
+    r["ratios"]["compute_speedup"] = min(f_runs) / min(b_runs)
 
 
 def _path_to_last_new(curve):

@@ -294,7 +294,7 @@ def obstacle_profile(obs: Observation, config: ExploreConfig, obstacles=None) ->
     if obstacles is None or obstacles is mask:  # the bubble's own mask: computed once
         key = ("profile", robot.max_step_height_m, robot.max_slope_deg)
         if key not in cache:
-            cache[key] = _profile(obs, obstacle_mask(obs, config))
+            obstacle_mask(obs, config)  # the C++ core gives the profile with the mask
         return cache[key]
     return _profile(obs, obstacles)
 
@@ -429,17 +429,19 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
         px, py = dh * cp, dh * sp
     for k in np.nonzero(rise)[0]:
         after = (falls - k) % n if circular else falls - k
-        js = falls[np.argsort(after)]
+        srt = np.argsort(after)
+        js = falls[srt]
         jr = (js + 1) % n
         w = np.hypot(px[jr] - px[k], py[jr] - py[k])  # flank to flank: only door-sized ones
-        for j, m, wj in zip(js, np.sort(after), w):  # the first fall that closes a valid gap
+        # the first fall that closes a valid gap (Python numbers: the same values, cheaper)
+        for j, m, wj in zip(js.tolist(), after[srt].tolist(), w.tolist()):
             if m <= 0:
                 continue
             if m > n // 2:
                 break
             if not (min_w <= wj <= ex.opening_max_m):
                 continue
-            o = _opening(obs, config, obstacles, dh, int(k), int(j), n, step, min_w, cp, sp)
+            o = _opening(obs, config, obstacles, dh, int(k), j, n, step, min_w, cp, sp)
             if o is not None:
                 out.append(o)
                 break
@@ -475,6 +477,9 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
     return out
 
 
+_PAST = np.array([0.8, 1.2, 1.6, 2.0, 2.5, 3.0])  # how far past a gap's middle a move aims, m
+
+
 def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
     """The gap between flank pans k and j + 1 (see :func:`find_openings`), or None; ``cp``,
     ``sp``: cos and sin of the bubble's pans."""
@@ -503,8 +508,7 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
         return None
     # the move through: to a point past the middle, the nearest past one whose straight way
     # clears the gap's edges (the robot's corridor free until 0.3 m past the gap's line)
-    past = np.array([0.8, 1.2, 1.6, 2.0, 2.5, 3.0])
-    tgt = mid[None, :] + past[:, None] * nrm[None, :]
+    tgt = mid[None, :] + _PAST[:, None] * nrm[None, :]
     dist = np.hypot(tgt[:, 0], tgt[:, 1])
     cross = h * dist / (tgt @ nrm)
     tp = np.arctan2(tgt[:, 1], tgt[:, 0])
@@ -516,7 +520,7 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
     k = int(ok[0]) if ok.size else 0
     depth = _median(np.minimum(d, obs.max_range).tolist())
     # in a wall: the returns beside the gap (3 pans each side) lie on the gap's line
-    side = np.concatenate([np.arange(k - 3, k), np.arange(jr + 1, jr + 4)]) % n
+    side = np.array([k - 3, k - 2, k - 1, jr + 1, jr + 2, jr + 3]) % n
     sd = dh[side]
     wall = bool(np.all(np.isfinite(sd)))
     if wall:
@@ -638,7 +642,7 @@ class Explorer:
         self.moves = 0
         self.closures: list = []
         self.decision_s: list = []
-        self.update_s: list = []  # on_arrival: directions, descriptor, assignment
+        self.update_s: list = []  # start and on_arrival: directions, descriptor, assignment
         self.correct_s: list = []  # of which pose correction (3.3)
         self.log: list = []  # one entry per base: estimated and true pose, node, kind
         self.goals: list = []  # queued goto targets, map-frame (x, y)
@@ -809,7 +813,9 @@ class Explorer:
         """The first place: the mother node."""
         if self.current is not None:
             raise RuntimeError("start: the explorer has already started")
+        t0 = time.perf_counter()
         i = self._make_place(obs)
+        self.update_s.append(time.perf_counter() - t0)  # the first place's directions too
         self.current = i
         self.stack = [i]
         self._last_obs = obs
@@ -1207,24 +1213,25 @@ class Explorer:
         ang = k64 * math.pi * (3.0 - math.sqrt(5.0))
         unit = np.sqrt(k64 / 64.0)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
         nb = rings.shape[1]
-        for k in open_:
-            # a bubble there sees no farther than the room the direction opens on: the disc is
-            # at most twice the direction's free range (indoors a room, outdoors the sensor's)
-            cand = place.candidates[k]
-            r_k = min(rad, max(2.0, 2.0 * cand.free_range)) if ex.cap_by_free_range else rad
-            q = self.map.predicted_target(i, k, ex.step_m, ex.margin_m) + r_k * unit
-            if self.bounds is not None:  # the world's outside is never going to be seen
-                x0, x1, y0, y1 = self.bounds
-                q = q[(q[:, 0] >= x0) & (q[:, 0] <= x1) & (q[:, 1] >= y0) & (q[:, 1] <= y1)]
-            if len(q) == 0:
-                place.candidates[k].status = Status.PRUNED
-                continue
-            rel = q[None, :, :] - cs[:, None, :]
-            b = np.floor(np.arctan2(rel[..., 1], rel[..., 0]) % (2 * math.pi) * nb / (2 * math.pi))
-            b = np.clip(b.astype(int), 0, nb - 1)
-            r = np.take_along_axis(rings, b, axis=1)
-            seen = (np.hypot(rel[..., 0], rel[..., 1]) <= r).any(axis=0)
-            if seen.mean() >= ex.prune_seen:
+        # every open direction's 64 points at once (one point's test does not depend on the
+        # others': the same values as one direction at a time)
+        r_k = [min(rad, max(2.0, 2.0 * place.candidates[k].free_range))
+               if ex.cap_by_free_range else rad for k in open_]  # fmt: skip
+        tgt = np.array([self.map.predicted_target(i, k, ex.step_m, ex.margin_m) for k in open_])
+        q = tgt[:, None, :] + np.array(r_k)[:, None, None] * unit[None, :, :]  # (K, 64, 2)
+        inb = np.ones(q.shape[:2], dtype=bool)
+        if self.bounds is not None:  # the world's outside is never going to be seen
+            x0, x1, y0, y1 = self.bounds
+            inb = (q[..., 0] >= x0) & (q[..., 0] <= x1) & (q[..., 1] >= y0) & (q[..., 1] <= y1)
+        rel = q.reshape(1, -1, 2) - cs[:, None, :]
+        b = np.floor(np.arctan2(rel[..., 1], rel[..., 0]) % (2 * math.pi) * nb / (2 * math.pi))
+        b = np.clip(b.astype(int), 0, nb - 1)
+        r = np.take_along_axis(rings, b, axis=1)
+        seen = (np.hypot(rel[..., 0], rel[..., 1]) <= r).any(axis=0).reshape(inb.shape)
+        n_in = inb.sum(axis=1).tolist()
+        n_seen = (seen & inb).sum(axis=1).tolist()
+        for k, m, s_ in zip(open_, n_in, n_seen):
+            if m == 0 or s_ / m >= ex.prune_seen:
                 place.candidates[k].status = Status.PRUNED
 
     def _rings(self):

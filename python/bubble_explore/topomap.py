@@ -17,6 +17,7 @@ explorer store its own state in the same commit so that a killed run resumes exa
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -118,13 +119,16 @@ class Place:
 
     def nbytes(self, footprint: bool = True) -> int:
         """Memory the place needs in the packed map (:meth:`TopoMap.pack`), bytes: pose as 3
-        float32, each candidate as heading, utility, free range, move length and via point
-        (2, from the place) as float16 (a heading to 2 mrad, a length to 2 cm at 30 m: what
-        deciding needs), status (uint8) and owner node (uint16), the descriptor and slope
-        arrays as stored (the descriptor as uint8, :func:`quantize_descriptor`), full ranges
-        only with ``keep_bubbles``; the ground ring kept for the coverage metric counts only
-        with ``footprint``."""
-        n = 3 * 4 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
+        float32 and its number of candidates (uint8), each candidate as heading, utility and
+        free range as float16 (a heading to 2 mrad, a length to 2 cm at 30 m: what deciding
+        needs) and status (uint8), a candidate with a preferred move length or a via point
+        (through an opening) also as its index (uint16), length and via point (2, from the
+        place) as float16, the descriptor and slope arrays as stored (the descriptor as uint8,
+        :func:`quantize_descriptor`), full ranges only with ``keep_bubbles``; the ground ring
+        kept for the coverage metric counts only with ``footprint``."""
+        moves = sum(c.length is not None or c.via is not None for c in self.candidates)
+        n = 3 * 4 + 1 + CANDIDATE_DTYPE.itemsize * len(self.candidates)
+        n += MOVE_DTYPE.itemsize * moves
         arrs = (self.descriptor, self.seen_ring, self.ranges, self.footprint if footprint else None)
         for arr in arrs:
             if arr is not None:
@@ -150,7 +154,7 @@ def bubble_descriptor(
     if r.ndim != 2:
         raise ValueError(f"ranges: expected a (n_tilt, n_pan) array, got shape {r.shape}")
     n_tilt, n_pan = r.shape
-    idx = np.unique(np.linspace(0, n_tilt - 1, min(rows, n_tilt)).round().astype(int))
+    idx = _descriptor_rows(n_tilt, rows)
     sub = np.minimum(r[idx], max_range)
     sub = np.where(np.isposinf(r[idx]), max_range, sub)
     out = np.zeros((len(idx), harmonics), dtype=np.float64)
@@ -167,16 +171,27 @@ def bubble_descriptor(
     return out.astype(np.float32)
 
 
+@functools.lru_cache(maxsize=16)
+def _descriptor_rows(n_tilt: int, rows: int) -> np.ndarray:
+    """The parallels a descriptor uses: ``rows`` evenly chosen among ``n_tilt``."""
+    idx = np.unique(np.linspace(0, n_tilt - 1, min(rows, n_tilt)).round().astype(int))
+    idx.flags.writeable = False
+    return idx
+
+
 # A place's descriptor is kept as uint8 on a log scale, log(1 + x / 5 cm) / log(1 + 100 m / 5 cm)
 # in 255 steps: about 3 % relative error above 5 cm, 1.5 mm below (the 0.3 threshold of the node
 # assigner is ten times that).
 DESCRIPTOR_Q_SCALE = 0.05
 DESCRIPTOR_LOG_MAX = math.log1p(100.0 / DESCRIPTOR_Q_SCALE)
+# Packed records. Candidates are stored place by place (each place's count with its pose), so
+# they need no owner field; the few with a preferred move length or a via point add a MOVE
+# record; an edge's length is the distance of its places' poses, so it is not stored.
 CANDIDATE_DTYPE = np.dtype(
-    [("node", "<u2"), ("heading", "<f2"), ("utility", "<f2"), ("free_range", "<f2"),
-     ("length", "<f2"), ("via", "<f2", (2,)), ("status", "u1")]
+    [("heading", "<f2"), ("utility", "<f2"), ("free_range", "<f2"), ("status", "u1")]
 )  # fmt: skip
-EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("length", "<f2"), ("flags", "u1")])
+MOVE_DTYPE = np.dtype([("candidate", "<u2"), ("length", "<f2"), ("via", "<f2", (2,))])
+EDGE_DTYPE = np.dtype([("i", "<u2"), ("j", "<u2"), ("flags", "u1")])
 STATUS_CODES = {"unexplored": 0, "taken": 1, "pruned": 2, "failed": 3}
 
 
@@ -413,23 +428,41 @@ class TopoMap:
         """Map memory, bytes: the size of :meth:`pack` (``footprints``: with the ground rings
         kept for the coverage metric)."""
         edges = EDGE_DTYPE.itemsize * self.graph.number_of_edges()
-        return sum(p.nbytes(footprints) for p in self.places()) + edges
+        ids = 0 if self._ids_implicit() else 2 * len(self)
+        return sum(p.nbytes(footprints) for p in self.places()) + edges + ids
+
+    def _ids_implicit(self) -> bool:
+        """Whether the places' ids are 0..N-1 (a packed place's id is then its row)."""
+        return sorted(self.graph.nodes) == list(range(len(self)))
 
     def pack(self, footprints: bool = False) -> dict:
         """The map as compact arrays (what a robot keeps or sends): ``poses`` (N, 3) float32,
-        ``candidates`` and ``edges`` structured arrays (:data:`CANDIDATE_DTYPE`,
-        :data:`EDGE_DTYPE`), ``descriptors`` as stored (uint8 codes), slope maps, full ranges
-        if kept, footprints if asked. Their total ``nbytes`` is :meth:`nbytes`."""
+        ``counts`` (N,) uint8 candidates per place, ``candidates`` (in place order), ``moves``
+        and ``edges`` structured arrays (:data:`CANDIDATE_DTYPE`, :data:`MOVE_DTYPE`,
+        :data:`EDGE_DTYPE`), ``ids`` (uint16) only when the place ids are not 0..N-1,
+        ``descriptors`` as stored (uint8 codes), slope maps, full ranges if kept, footprints
+        if asked. Their total ``nbytes`` is :meth:`nbytes`."""
         ps = self.places()
         out = {"poses": np.array([p.pose for p in ps], dtype=np.float32).reshape(-1, 3)}
-        cands = [(p.id, c.heading, c.utility, c.free_range,
-                  np.nan if c.length is None else c.length,
-                  (np.nan, np.nan) if c.via is None else np.subtract(c.via, p.c),
-                  STATUS_CODES[c.status.value])
-                 for p in ps for c in p.candidates]  # fmt: skip
-        out["candidates"] = np.array(cands, dtype=CANDIDATE_DTYPE)
+        if not self._ids_implicit():
+            out["ids"] = np.array([p.id for p in ps], dtype=np.uint16)
+        big = [p.id for p in ps if len(p.candidates) > 255]
+        if big:
+            raise ValueError(f"pack: place {big[0]} has more than 255 candidates (uint8 count)")
+        out["counts"] = np.array([len(p.candidates) for p in ps], dtype=np.uint8)
+        cs = [(p, c) for p in ps for c in p.candidates]
+        out["candidates"] = np.array(
+            [(c.heading, c.utility, c.free_range, STATUS_CODES[c.status.value]) for _, c in cs],
+            dtype=CANDIDATE_DTYPE,
+        )
+        out["moves"] = np.array(
+            [(k, np.nan if c.length is None else c.length,
+              (np.nan, np.nan) if c.via is None else np.subtract(c.via, p.c))
+             for k, (p, c) in enumerate(cs) if c.length is not None or c.via is not None],
+            dtype=MOVE_DTYPE,
+        )  # fmt: skip
         out["edges"] = np.array(
-            [(a, b, d["length"], int(d["traversed"]) | (int(d["failed"]) << 1))
+            [(a, b, int(d["traversed"]) | (int(d["failed"]) << 1))
              for a, b, d in self.graph.edges(data=True)],
             dtype=EDGE_DTYPE,
         )  # fmt: skip

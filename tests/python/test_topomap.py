@@ -195,7 +195,31 @@ def test_pack_holds_the_map_in_exactly_nbytes(tmp_path):
     assert sum(a.nbytes for a in packed.values()) == m.nbytes(footprints=False)
     assert packed["poses"].shape == (4, 3) and np.allclose(packed["poses"][:, 0], [0, 2, 4, 6])
     c = packed["candidates"]
-    assert len(c) == 1 + 2 + 3 + 4 and c["status"][0] == 3 and set(c["node"]) == {0, 1, 2, 3}
+    assert len(c) == 1 + 2 + 3 + 4 and c["status"][0] == 3
+    assert packed["counts"].tolist() == [1, 2, 3, 4] and "ids" not in packed
+    assert np.allclose(c["heading"], [0.1 * j for k in range(4) for j in range(k + 1)], atol=1e-3)
+    assert len(packed["moves"]) == 0  # no candidate has a preferred length or a via point
     e = packed["edges"]
-    assert len(e) == 3 and np.allclose(e["length"], 2.0)
+    assert len(e) == 3 and sorted(zip(e["i"].tolist(), e["j"].tolist())) == [(0, 1), (1, 2), (2, 3)]
     assert sorted(e["flags"].tolist()) == [0, 1, 1]  # traversed bit
+
+
+def test_pack_stores_moves_and_ids_only_where_needed():
+    m = TopoMap(tau_p=1.0)
+    for k in range(3):
+        m.add_place((3.0 * k, 1.0, 0.0), candidates=[Candidate(heading=0.0, utility=1.0)])
+    m.place(1).candidates.append(Candidate(heading=1.0, utility=2.0, length=2.5, via=(3.5, 1.8)))
+    m.add_edge(0, 2)
+    base = m.nbytes(footprints=False)
+    packed = m.pack()
+    assert sum(a.nbytes for a in packed.values()) == base
+    mv = packed["moves"]
+    assert mv["candidate"].tolist() == [2]  # the second candidate of place 1, in place order
+    assert float(mv["length"][0]) == 2.5 and np.allclose(mv["via"][0], [0.5, 0.8], atol=1e-3)
+    m.graph.remove_node(1)  # ids 0, 2: stored, 2 bytes a place
+    packed = m.pack()
+    assert packed["ids"].tolist() == [0, 2]
+    assert sum(a.nbytes for a in packed.values()) == m.nbytes(footprints=False)
+    m.place(0).candidates = [Candidate(heading=0.0, utility=1.0)] * 256
+    with pytest.raises(ValueError, match="place 0 has more than 255"):
+        m.pack()
