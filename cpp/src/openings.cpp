@@ -3,6 +3,7 @@
 // built for baseline x86-64), so results are bit-identical to it.
 #include "bubble/openings.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #if defined(__SSE2__)
@@ -97,6 +98,178 @@ std::vector<double> FreeRanges(const double* pans, std::size_t n, const double* 
         out[p] = best;
     }
     return out;
+}
+
+namespace {
+
+constexpr double kPast[6] = {0.8, 1.2, 1.6, 2.0, 2.5, 3.0};  // aim past a gap's middle, m
+
+// a . b of 2-vectors as numpy forms it (BLAS ddot: one fused multiply-add)
+inline double Dot2(double a0, double a1, double b0, double b1) { return std::fma(a1, b1, a0 * b0); }
+// row i of an (m, 2) @ (2,) product as numpy forms it (BLAS gemv)
+inline double Row2(double t0, double t1, double a0, double a1) { return std::fma(t0, a0, t1 * a1); }
+inline long Mod(long a, long n) { return ((a % n) + n) % n; }  // Python's %
+
+double Median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    const std::size_t m = v.size() / 2;
+    return v.size() % 2 ? v[m] : (v[m - 1] + v[m]) / 2.0;
+}
+
+// explorer._opening up to the free ranges: false when the gap k .. j + 1 is no opening
+bool MakeGap(const double* dh, const double* pans, const double* cp, const double* sp,
+             std::size_t n, long k, long j, double min_w, double max_w, double reach,
+             double max_range, Gap* g) {
+    const long nn = static_cast<long>(n);
+    const long end = j >= k ? j + 1 : j + 1 + nn;
+    const long jr = Mod(j + 1, nn);
+    const double pl[2] = {dh[k] * std::cos(pans[k]), dh[k] * std::sin(pans[k])};
+    const double pr[2] = {dh[jr] * std::cos(pans[jr]), dh[jr] * std::sin(pans[jr])};
+    const double dx = pr[0] - pl[0], dy = pr[1] - pl[1];
+    const double w = std::hypot(dx, dy);
+    if (!(min_w <= w && w <= max_w)) return false;
+    const double t[2] = {dx / w, dy / w};
+    double nrm[2] = {-t[1], t[0]};
+    const double mid[2] = {0.5 * (pl[0] + pr[0]), 0.5 * (pl[1] + pr[1])};
+    double h = Dot2(nrm[0], nrm[1], mid[0], mid[1]);
+    if (h < 0) {
+        nrm[0] = -nrm[0];
+        nrm[1] = -nrm[1];
+        h = -h;
+    }
+    if (h < 0.05) return false;
+    // each ray of the gap meets the gap's line at h / (n . u): nothing nearer, some beyond
+    std::vector<double> d;
+    long beyond = 0;
+    for (long q = k + 1; q < end; ++q) {
+        const long i = Mod(q, nn);
+        const double un = nrm[0] * cp[i] + nrm[1] * sp[i];
+        const double line = un > 1e-6 ? h / un : kInf;
+        if (dh[i] < line - 0.05) return false;
+        beyond += dh[i] > line + 0.3;
+        d.push_back(dh[i] < max_range ? dh[i] : max_range);
+    }
+    const long len = end - (k + 1);
+    if (static_cast<double>(beyond) / static_cast<double>(len) < 0.8) return false;
+    g->k = static_cast<int>(k);
+    g->jr = static_cast<int>(jr);
+    g->run_first = static_cast<int>(Mod(k + 1, nn));
+    g->run_len = static_cast<int>(len);
+    for (int c = 0; c < 2; ++c) {
+        g->pl[c] = pl[c];
+        g->pr[c] = pr[c];
+        g->nrm[c] = nrm[c];
+        g->mid[c] = mid[c];
+    }
+    g->w = w;
+    g->h = h;
+    for (int a = 0; a < 6; ++a) {
+        g->tgt[a][0] = mid[0] + kPast[a] * nrm[0];
+        g->tgt[a][1] = mid[1] + kPast[a] * nrm[1];
+        g->tn[a] = Row2(g->tgt[a][0], g->tgt[a][1], nrm[0], nrm[1]);
+    }
+    g->in_reach = std::hypot(mid[0], mid[1]) <= reach + w;
+    g->depth = Median(d);
+    // in a wall: the returns beside the gap (3 pans each side) lie on the gap's line; the side
+    // before it counts back from the aim index a (as the reference does)
+    for (int a = 0; a < 6; ++a) {
+        const long side[6] = {a - 3, a - 2, a - 1, jr + 1, jr + 2, jr + 3};
+        bool wall = true;
+        for (long s : side) wall = wall && std::isfinite(dh[Mod(s, nn)]);
+        if (wall) {
+            for (long s : side) {
+                const long i = Mod(s, nn);
+                const double q0 = dh[i] * cp[i] - pl[0], q1 = dh[i] * sp[i] - pl[1];
+                if (!(std::fabs(Row2(q0, q1, nrm[0], nrm[1])) <= 0.1)) wall = false;
+            }
+        }
+        g->wall[a] = wall;
+    }
+    return true;
+}
+
+}  // namespace
+
+void FindGaps(const double* dh, const double* px, const double* py, const double* pans,
+              const double* cp, const double* sp, const std::uint8_t* rise,
+              const std::uint8_t* fall, const std::uint8_t* edge, std::size_t n, bool circular,
+              double min_w, double max_w, double reach, double max_range, std::vector<Gap>* gaps,
+              std::vector<EdgeGap>* edges) {
+    const long nn = static_cast<long>(n);
+    std::vector<long> falls;
+    for (long i = 0; i < nn; ++i)
+        if (fall[i]) falls.push_back(i);
+    std::vector<std::pair<long, long>> order;  // (after, fall)
+    for (long k = 0; k < nn && !falls.empty(); ++k) {
+        if (!rise[k]) continue;
+        order.clear();
+        for (long f : falls) order.emplace_back(circular ? Mod(f - k, nn) : f - k, f);
+        std::sort(order.begin(), order.end());
+        for (const auto& [m, j] : order) {  // the first fall that closes a valid gap
+            if (m <= 0) continue;
+            if (m > nn / 2) break;
+            const long jr = Mod(j + 1, nn);
+            const double wj = std::hypot(px[jr] - px[k], py[jr] - py[k]);
+            if (!(min_w <= wj && wj <= max_w)) continue;
+            Gap g;
+            if (MakeGap(dh, pans, cp, sp, n, k, j, min_w, max_w, reach, max_range, &g)) {
+                gaps->push_back(g);
+                break;
+            }
+        }
+    }
+    // a gap seen edge-on: a wall whose returns jump along its own line
+    for (long k = 0; k < nn; ++k) {
+        if (!edge[k]) continue;
+        long idx[6];
+        bool ok = true;
+        for (int a = 0; a < 6; ++a) {
+            idx[a] = circular ? Mod(k - 2 + a, nn) : k - 2 + a;
+            if (idx[a] < 0 || idx[a] >= nn) ok = false;
+        }
+        if (!ok) continue;
+        for (int a = 0; a < 6; ++a) ok = ok && std::isfinite(dh[idx[a]]);
+        if (!ok) continue;
+        double p[6][2];
+        for (int a = 0; a < 6; ++a) {
+            p[a][0] = px[idx[a]];
+            p[a][1] = py[idx[a]];
+        }
+        const double gx = p[3][0] - p[2][0], gy = p[3][1] - p[2][1];
+        const double w = std::hypot(gx, gy);
+        if (!(min_w <= w && w <= max_w)) continue;
+        const double t[2] = {gx / w, gy / w};
+        double off_max = 0.0, along[6];
+        for (int a = 0; a < 6; ++a) {
+            const double d0 = p[a][0] - p[2][0], d1 = p[a][1] - p[2][1];
+            off_max = std::max(off_max, std::fabs(Row2(d0, d1, -t[1], t[0])));
+            along[a] = Row2(d0, d1, t[0], t[1]);
+        }
+        bool increasing = true;
+        double others = -kInf;
+        for (int a = 0; a < 5; ++a) {
+            const double s = along[a + 1] - along[a];
+            increasing = increasing && s > 0;
+            if (a != 2) others = std::max(others, s);
+        }
+        if (off_max > 0.1 || !increasing || w < 4.0 * others) continue;
+        EdgeGap e;
+        for (int c = 0; c < 2; ++c) {
+            e.p2[c] = p[2][c];
+            e.p3[c] = p[3][c];
+            e.mid[c] = 0.5 * (p[2][c] + p[3][c]);
+        }
+        e.nrm[0] = -t[1];
+        e.nrm[1] = t[0];
+        if (Dot2(e.nrm[0], e.nrm[1], e.mid[0], e.mid[1]) < 0) {
+            e.nrm[0] = -e.nrm[0];
+            e.nrm[1] = -e.nrm[1];
+        }
+        e.w = w;
+        e.pan = std::atan2(e.mid[1], e.mid[0]);
+        e.dist = std::hypot(e.mid[0], e.mid[1]);
+        edges->push_back(e);
+    }
 }
 
 }  // namespace bubble

@@ -412,6 +412,62 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
     pans = obs.pans
     step = float(np.median(np.diff(pans))) if n > 1 else 0.0
     circular = (pans[-1] - pans[0]) + 1.5 * step >= 2 * math.pi
+    nxt = np.roll(np.arange(n), -1)
+    with np.errstate(invalid="ignore"):
+        rise = np.isfinite(dh) & (dh[nxt] - dh > 0.5)
+        fall = np.isfinite(dh[nxt]) & (dh - dh[nxt] > 0.5)
+    if not circular:
+        rise[-1] = fall[-1] = False
+    if not fall.any():
+        return []
+    cp, sp = np.cos(pans), np.sin(pans)
+    with np.errstate(invalid="ignore"):  # inf x 0 where a column has no obstacle
+        px, py = dh * cp, dh * sp
+        wk = np.hypot(px[nxt] - px, py[nxt] - py)
+    edge = (rise | fall) & (wk >= min_w - 1e-9) & (wk <= ex.opening_max_m + 1e-9)
+    # the gaps and their geometry by the C++ core (bubble/openings.hpp, bit for bit
+    # :func:`_find_openings_numpy`); the aim's bearing and the free ranges here, all at once
+    from bubble_explore import _core
+
+    (gi, gf, tgt, tn, depth, reach, wall), ef = _core._find_gaps(
+        dh, px, py, pans, cp, sp, rise, fall, edge, bool(circular), min_w, ex.opening_max_m,
+        ex.abeam_stretch * ex.step_m, float(obs.max_range))  # fmt: skip
+    out = []
+    if len(gi):
+        dist = np.hypot(tgt[..., 0], tgt[..., 1])
+        cross = gf[:, 9:10] * dist / tn
+        tp = np.arctan2(tgt[..., 1], tgt[..., 0])
+        ok = np.zeros(tp.shape, dtype=bool)
+        if reach.any():
+            fr = free_ranges(obs, tp[reach].ravel(), config, obstacles).reshape(-1, 6)
+            ok[reach] = fr - ex.margin_m >= cross[reach] + 0.3
+        for m in range(len(gi)):
+            _, _, first, length = (int(v) for v in gi[m])
+            k = int(np.argmax(ok[m])) if ok[m].any() else 0
+            out.append(Opening(gf[m, 0:2].copy(), gf[m, 2:4].copy(), float(gf[m, 4]),
+                               (float(pans[first]), float(pans[(first + length - 1) % n])),
+                               length * step, float(depth[m]), gf[m, 7:9].copy(),
+                               float(tp[m, k]), float(dist[m, k]), float(cross[m, k]),
+                               bool(ok[m].any()), gf[m, 5:7].copy(), bool(wall[m, k])))  # fmt: skip
+    for e in ef:
+        pn, d = float(e[9]), float(e[10])
+        out.append(Opening(e[0:2].copy(), e[2:4].copy(), float(e[4]), (pn, pn), 0.0, 0.0,
+                           e[5:7].copy(), pn, d, d, False, e[7:9].copy()))  # fmt: skip
+    return out
+
+
+def _find_openings_numpy(obs: Observation, config: ExploreConfig, obstacles=None) -> list:
+    """The reference of :func:`find_openings` (numpy)."""
+    ex = config.explorer
+    min_w = config.robot.width_m + 2.0 * ex.opening_clearance_m
+    obst = obstacle_mask(obs, config) if obstacles is None else obstacles
+    n = obs.pans.size
+    if n < 8 or not obst.any():
+        return []
+    dh = obstacle_profile(obs, config, obstacles)
+    pans = obs.pans
+    step = float(np.median(np.diff(pans))) if n > 1 else 0.0
+    circular = (pans[-1] - pans[0]) + 1.5 * step >= 2 * math.pi
     order = np.arange(n)
     jump = 0.5
     nxt = np.roll(order, -1)

@@ -98,4 +98,51 @@ TEST(FreeRanges, MatchesTheBruteForceFormulaExactly) {
     }
 }
 
+// A wall 3 m ahead (x = 3, |pan| < 60 deg) with a door 1.2 m wide round y = 0, a room 8 m deep
+// behind it; nothing elsewhere.
+TEST(FindGaps, DoorInAWallAhead) {
+    const std::size_t n = 720;
+    std::vector<double> pans(n), dh(n), px(n), py(n), cp(n), sp(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        pans[i] = -M_PI + 2 * M_PI * static_cast<double>(i) / n;
+        cp[i] = std::cos(pans[i]);
+        sp[i] = std::sin(pans[i]);
+        dh[i] = kInf;
+        if (std::fabs(pans[i]) < M_PI / 3) {
+            const double y = 3.0 * std::tan(pans[i]);
+            dh[i] = (std::fabs(y) < 0.6 ? 8.0 : 3.0) / cp[i];
+        }
+        px[i] = dh[i] * cp[i];
+        py[i] = dh[i] * sp[i];
+    }
+    std::vector<std::uint8_t> rise(n), fall(n), edge(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        const std::size_t j = (i + 1) % n;
+        rise[i] = std::isfinite(dh[i]) && dh[j] - dh[i] > 0.5;
+        fall[i] = std::isfinite(dh[j]) && dh[i] - dh[j] > 0.5;
+    }
+    std::vector<bubble::Gap> gaps;
+    std::vector<bubble::EdgeGap> edges;
+    bubble::FindGaps(dh.data(), px.data(), py.data(), pans.data(), cp.data(), sp.data(),
+                     rise.data(), fall.data(), edge.data(), n, true, 0.72, 2.0, 10.0, 30.0, &gaps,
+                     &edges);
+    ASSERT_EQ(gaps.size(), 1u);
+    const auto& g = gaps[0];
+    EXPECT_NEAR(g.w, 1.2, 0.03);  // flank to flank, to a pan's spacing at 3 m
+    EXPECT_NEAR(g.mid[0], 3.0, 1e-9);
+    EXPECT_NEAR(g.mid[1], 0.0, 0.02);
+    EXPECT_NEAR(g.nrm[0], 1.0, 1e-6);  // the gap's normal points away from the robot
+    EXPECT_NEAR(g.h, 3.0, 1e-9);
+    EXPECT_NEAR(g.tgt[0][0], 3.8, 1e-6);  // aimed 0.8 m past the middle first
+    EXPECT_NEAR(g.depth, 8.0, 0.05);      // the room seen through it
+    EXPECT_TRUE(g.in_reach);
+    EXPECT_TRUE(edges.empty());  // no jump is flagged as seen edge-on
+    // a door narrower than the robot's minimum: none
+    gaps.clear();
+    bubble::FindGaps(dh.data(), px.data(), py.data(), pans.data(), cp.data(), sp.data(),
+                     rise.data(), fall.data(), edge.data(), n, true, 1.5, 2.0, 10.0, 30.0, &gaps,
+                     &edges);
+    EXPECT_TRUE(gaps.empty());
+}
+
 }  // namespace

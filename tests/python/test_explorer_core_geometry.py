@@ -2,6 +2,7 @@
 numpy reference, bit for bit, on simulated bubbles: the explorer's graphs must not depend on
 which one runs. Ground truth: a wall at a known distance."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,10 +12,12 @@ from bubble_explore.config import ExploreConfig
 from bubble_explore.explorer import (
     Observation,
     SimBackend,
+    _find_openings_numpy,
     _free_ranges_numpy,
     _obstacle_mask,
     _obstacle_mask_numpy,
     _profile,
+    find_openings,
     free_range,
     free_ranges,
     obstacle_mask,
@@ -73,3 +76,18 @@ def test_free_range_to_a_wall_at_a_known_distance():
     want = (4.0 - hw * math.sin(a)) / math.cos(a)
     assert free_range(obs, a, cfg) == pytest.approx(want, abs=0.01)
     assert math.isinf(free_range(obs, math.pi, cfg))  # nothing behind
+
+
+@pytest.mark.parametrize("pose", [(1.0, 0.0, 0.0), (3.0, 0.5, -2.0), (5.0, 0.0, 1.2)])
+def test_openings_are_the_numpy_reference_bit_for_bit(pose):
+    cfg = ExploreConfig()
+    cfg.explorer.step_m = 4.0
+    world = sim.office()
+    got = find_openings(_bubble(world, pose, cfg), cfg)
+    want = _find_openings_numpy(_bubble(world, pose, cfg), cfg)
+    assert len(want) > 0 and len(got) == len(want)
+    for a, b in zip(got, want):
+        for f in dataclasses.fields(a):
+            u, v = getattr(a, f.name), getattr(b, f.name)
+            assert type(u) is type(v), f.name
+            assert np.asarray(u).tobytes() == np.asarray(v).tobytes(), f.name

@@ -33,4 +33,28 @@ void ObstacleMask(const double* ranges, std::size_t n_tilt, std::size_t n_pan, c
 std::vector<double> FreeRanges(const double* pans, std::size_t n, const double* d, const double* pg,
                                std::size_t m, double half_width);
 
+// Openings of one bubble (explorer.find_openings): door-sized gaps between the flanks of jumps
+// in the obstacle profile dh (n pans, +inf where none) and gaps seen edge-on in a wall. Inputs
+// per pan: dh, its points (px, py) = dh (cos, sin), cos and sin of the pans, the pans, and the
+// jumps (rise: dh grows by > 0.5 m to the next pan, fall: shrinks, edge: a rise or fall whose
+// flank-to-flank width may be door-sized). Dot products of 2-vectors are formed as numpy's BLAS
+// forms them (one fused multiply-add), so every value is bit-identical to the numpy reference.
+struct Gap {
+    int k = 0, jr = 0, run_first = 0, run_len = 0;  // flank pans k and jr, the pans between
+    double pl[2] = {0, 0}, pr[2] = {0, 0}, w = 0, nrm[2] = {0, 0}, mid[2] = {0, 0}, h = 0;
+    double tgt[6][2] = {}, tn[6] = {};  // aim points past the middle, and tgt . nrm
+    double depth = 0;                   // median range seen through it (capped)
+    bool in_reach = false;              // its middle within reach + w
+    bool wall[6] = {};                  // wall test, side pans chosen by the aim index 0..5
+};
+struct EdgeGap {
+    double p2[2] = {0, 0}, p3[2] = {0, 0}, w = 0, mid[2] = {0, 0}, nrm[2] = {0, 0}, pan = 0;
+    double dist = 0;
+};
+void FindGaps(const double* dh, const double* px, const double* py, const double* pans,
+              const double* cp, const double* sp, const std::uint8_t* rise,
+              const std::uint8_t* fall, const std::uint8_t* edge, std::size_t n, bool circular,
+              double min_w, double max_w, double reach, double max_range, std::vector<Gap>* gaps,
+              std::vector<EdgeGap>* edges);
+
 }  // namespace bubble
