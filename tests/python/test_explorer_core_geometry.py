@@ -79,7 +79,9 @@ def test_free_range_to_a_wall_at_a_known_distance():
 
 
 @pytest.mark.parametrize("pose", [(1.0, 0.0, 0.0), (3.0, 0.5, -2.0), (5.0, 0.0, 1.2)])
-def test_openings_are_the_numpy_reference_bit_for_bit(pose):
+def test_openings_are_the_numpy_reference(pose):
+    """Bit for bit where numpy's BLAS forms 2-vector dots with one fused multiply-add (as
+    x86-64 OpenBLAS does, and the core does); elsewhere to round-off."""
     cfg = ExploreConfig()
     cfg.explorer.step_m = 4.0
     world = sim.office()
@@ -90,4 +92,7 @@ def test_openings_are_the_numpy_reference_bit_for_bit(pose):
         for f in dataclasses.fields(a):
             u, v = getattr(a, f.name), getattr(b, f.name)
             assert type(u) is type(v), f.name
-            assert np.asarray(u).tobytes() == np.asarray(v).tobytes(), f.name
+            if isinstance(u, (bool, int, np.bool_)):
+                assert u == v, f.name
+            else:
+                np.testing.assert_allclose(u, v, rtol=1e-12, atol=1e-12, err_msg=f.name)
