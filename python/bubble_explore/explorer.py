@@ -309,27 +309,44 @@ def free_range(obs: Observation, pan: float, config: ExploreConfig, obstacles=No
     """Horizontal free distance along ``pan`` (robot frame): the nearest obstacle return (see
     :func:`obstacle_mask`) in a corridor of the robot's width. +inf when the corridor is clear
     as far as the bubble sees."""
+    memo = _free_memo(obs, config, obstacles)
+    if memo is not None:  # the bubble's own mask: asked before, or asked alone
+        v = memo[0].get(float(pan))
+        if v is not None:
+            return v
     return float(free_ranges(obs, [pan], config, obstacles)[0])
+
+
+def _free_memo(obs: Observation, config: ExploreConfig, obstacles):
+    """(pan -> free range, finite profile d, its pans) of the bubble's own mask, or None for
+    another mask."""
+    robot = config.robot
+    cache = obs.__dict__.setdefault("_cache", {})
+    key = ("free", robot.max_step_height_m, robot.max_slope_deg, robot.width_m)
+    memo = cache.get(key)
+    if memo is not None and obstacles is None:
+        return memo
+    own = obstacles is None or obstacles is cache.get(
+        ("mask", robot.max_step_height_m, robot.max_slope_deg)
+    )
+    if not own:
+        return None
+    if memo is None:
+        d = obstacle_profile(obs, config)
+        keep = np.isfinite(d)
+        memo = cache[key] = ({}, d[keep], obs.pans[keep])
+    return memo
 
 
 def free_ranges(obs: Observation, pans, config: ExploreConfig, obstacles=None) -> np.ndarray:
     """:func:`free_range` for many pans at once (robot frame, rad): one value per pan."""
     pans = np.asarray(pans, dtype=np.float64).reshape(-1)
     robot = config.robot
-    cache = obs.__dict__.setdefault("_cache", {})
-    own = obstacles is None or obstacles is cache.get(
-        ("mask", robot.max_step_height_m, robot.max_slope_deg)
-    )
-    if not own:
+    memo = _free_memo(obs, config, obstacles)
+    if memo is None:
         return _free_ranges(obs, pans, obstacle_profile(obs, config, obstacles), robot.width_m)
     # the bubble's own mask: its finite profile once, and each pan's free range once (the
     # same pans are asked for again by the directions, the openings and the decisions)
-    key = ("free", robot.max_step_height_m, robot.max_slope_deg, robot.width_m)
-    memo = cache.get(key)
-    if memo is None:
-        d = obstacle_profile(obs, config)
-        keep = np.isfinite(d)
-        memo = cache[key] = ({}, d[keep], obs.pans[keep])
     done, d, pg = memo
     out = np.empty(pans.size)
     todo = []
@@ -585,6 +602,34 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
     return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,
                    depth, mid, float(tp[k]), float(dist[k]), float(cross[k]),
                    bool(ok.size), nrm, wall)  # fmt: skip
+
+
+# a free cell's links to its 8-connected neighbours ahead in the cells' order (row-major), in
+# the order of those neighbours' indices, and their lengths in cells
+_LINKS = ((0, 1), (1, -1), (1, 0), (1, 1))
+_LINK_LEN = np.array([math.hypot(du, dv) for du, dv in _LINKS])
+
+
+def _grid_csr(idx: np.ndarray, free: np.ndarray):
+    """The sparse graph of the free cells of a grid (``idx``: each free cell's index in
+    row-major order, -1 elsewhere), each linked to the free 8-neighbours after it, weighted by
+    their distance in cells; in the canonical CSR form coo_matrix(...).tocsr() gives (columns
+    ascending in each row: (u, v+1) < (u+1, v-1) < (u+1, v) < (u+1, v+1)), built without a sort."""
+    from scipy.sparse import csr_matrix
+
+    nx_, ny_ = idx.shape
+    pad = np.full((nx_ + 2, ny_ + 2), -1, dtype=np.int64)
+    pad[1:-1, 1:-1] = idx
+    nb = np.stack([pad[1 + du : nx_ + 1 + du, 1 + dv : ny_ + 1 + dv] for du, dv in _LINKS], -1)
+    nb = nb[free]  # (m, 4), rows in index order
+    ok = nb >= 0
+    m = nb.shape[0]
+    indptr = np.zeros(m + 1, dtype=np.int32)
+    np.cumsum(ok.sum(axis=1), out=indptr[1:])
+    g = csr_matrix((m, m), dtype=np.float64)
+    g.data = np.broadcast_to(_LINK_LEN, nb.shape)[ok].copy()
+    g.indices, g.indptr = nb[ok].astype(np.int32), indptr
+    return g
 
 
 def _median(v: list) -> float:
@@ -1144,7 +1189,6 @@ class Explorer:
         through the middle of a door rather than at its frame. (None, None) when no leg of
         ``min_step_m`` is free."""
         from scipy import ndimage
-        from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
 
         ex = self.config.explorer
@@ -1184,17 +1228,7 @@ class Explorer:
         # shortest ways from the robot over the free cells (8-connected)
         idx = np.full((nx_, ny_), -1, dtype=np.int64)
         idx[free] = np.arange(int(free.sum()))
-        rows, cols, w = [], [], []
-        for du, dv in ((1, 0), (0, 1), (1, 1), (1, -1)):
-            a = idx[: nx_ - du, max(0, -dv) : ny_ - max(0, dv)]
-            b = idx[du:, max(0, dv) : ny_ + min(0, dv) or None]
-            both = (a >= 0) & (b >= 0)
-            rows.append(a[both])
-            cols.append(b[both])
-            w.append(np.full(int(both.sum()), math.hypot(du, dv)))
-        m = int(free.sum())
-        g = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(m, m)).tocsr()  # fmt: skip
+        g = _grid_csr(idx, free)
         start = int(idx[i0, j0])
         dist_c, pred = dijkstra(g, directed=False, indices=start, return_predecessors=True)
         cx, cy = xx[free], yy[free]

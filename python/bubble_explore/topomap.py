@@ -155,8 +155,7 @@ def bubble_descriptor(
         raise ValueError(f"ranges: expected a (n_tilt, n_pan) array, got shape {r.shape}")
     n_tilt, n_pan = r.shape
     idx = _descriptor_rows(n_tilt, rows)
-    sub = np.minimum(r[idx], max_range)
-    sub = np.where(np.isposinf(r[idx]), max_range, sub)
+    sub = np.minimum(r[idx], max_range)  # +inf (open space) becomes max_range, NaN stays
     out = np.zeros((len(idx), harmonics), dtype=np.float64)
     ok = np.isfinite(sub)
     has = ok.any(axis=1)
