@@ -6,9 +6,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
 
 namespace bubble {
 
@@ -17,15 +14,6 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kPi = 3.14159265358979323846;
 
-// np.maximum(x, 0): NaN stays NaN. With SSE2 one maxsd (0 > x ? 0 : x, the second operand when
-// either is NaN): the compiler's branch here mispredicts on every other return.
-inline double MaxZero(double x) {
-#if defined(__SSE2__)
-    return _mm_cvtsd_f64(_mm_max_sd(_mm_set_sd(0.0), _mm_set_sd(x)));
-#else
-    return 0.0 > x ? 0.0 : x;
-#endif
-}
 }  // namespace
 
 void ObstacleMask(const double* ranges, std::size_t n_tilt, std::size_t n_pan, const double* tilt,
@@ -64,7 +52,8 @@ void ObstacleMask(const double* ranges, std::size_t n_tilt, std::size_t n_pan, c
             const double dz = zp[c] - zp[c - off];
             const double dd = dhp[c] - dhp[c - off];
             // dz and dd are NaN together (a non-finite return): dz > ... is then false, as in numpy
-            mp[c] |= dz > 0.03 + slope * MaxZero(dd);
+            // max(dd, 0) as numpy gives it (NaN stays NaN), without a branch: vectorized
+            mp[c] |= dz > 0.03 + slope * (0.5 * (dd + std::fabs(dd)));
         }
     }
     for (std::size_t j = 0; j < n_pan; ++j) profile[j] = kInf;

@@ -1223,15 +1223,15 @@ class Explorer:
         clear = ndimage.distance_transform_edt(~occ) * cell
         half_w = 0.5 * self.config.robot.width_m
         free = clear > half_w + ex.detour_clearance_m
-        xx, yy = np.meshgrid(np.arange(nx_), np.arange(ny_), indexing="ij")
-        free |= np.hypot(xx - i0, yy - j0) * cell <= 0.3  # the robot's spot: it stands there
+        du, dv = np.arange(nx_)[:, None] - i0, np.arange(ny_)[None, :] - j0
+        free |= np.hypot(du, dv) * cell <= 0.3  # the robot's spot: it stands there
         # shortest ways from the robot over the free cells (8-connected)
         idx = np.full((nx_, ny_), -1, dtype=np.int64)
         idx[free] = np.arange(int(free.sum()))
         g = _grid_csr(idx, free)
         start = int(idx[i0, j0])
         dist_c, pred = dijkstra(g, directed=False, indices=start, return_predecessors=True)
-        cx, cy = xx[free], yy[free]
+        cx, cy = np.nonzero(free)  # the free cells in index order
         reach = np.isfinite(dist_c)
         gx, gy = (tx - lo[0]) / cell, (ty - lo[1]) / cell
         dgoal = np.where(reach, np.hypot(cx - gx, cy - gy), np.inf)
