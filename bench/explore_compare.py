@@ -243,9 +243,15 @@ def _md(res: dict) -> str:
         "Same world, start, robot (Jaguar 0.52 m wide, 10 % slip, 2 % encoder noise, backs off "
         "0.3 m after a bump), sensor (3D laser, 720 x 31, -30..0 deg, 30 m); frontier grid at "
         "0.1 m built at the true poses (perfect localization for the baseline). Map memory: "
-        "bubble map packed (TopoMap.pack: float32 poses, candidates and edges as float16 records, "
-        "uint8 log-scale Fourier descriptors; no range images); frontier: int8 cells of the "
-        "known bounding box."
+        "bubble map packed (TopoMap.pack: float32 poses, candidates place by place as float16 "
+        "heading, utility, free range and a status byte, move lengths and via points only where "
+        "set, edges as node pairs and flags, uint8 log-scale Fourier descriptors, uint8 seen-"
+        "ground rings; no range images); frontier: int8 cells of the known bounding box. "
+        "Compute per decision: the best of 5 identical seeded runs per side; bubble: every "
+        "place's directions, openings, descriptor and assignment (the first place's too) and "
+        "every decision, detours included (pose correction apart: the baseline is given its "
+        "poses); frontier: every grid update (ray-trace clearing) and every decision "
+        "(inflation, frontier search, Dijkstra, path)."
     )
     lines.append("")
     lines.append(
