@@ -230,7 +230,15 @@ def dequantize_descriptor(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q)
     if q.dtype != np.uint8:
         return q.astype(np.float64)
+    return _DEQUANT[q]  # the value of each of the 256 codes, computed once
+
+
+def _dequantize(q: np.ndarray) -> np.ndarray:
     return DESCRIPTOR_Q_SCALE * np.expm1(q.astype(np.float64) / 255.0 * DESCRIPTOR_LOG_MAX)
+
+
+_DEQUANT = _dequantize(np.arange(256, dtype=np.uint8))
+_DEQUANT.flags.writeable = False
 
 
 def descriptor_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -375,6 +383,8 @@ class TopoMap:
         within tau_p of another known node (adding an untraversed edge to it), or whose direction
         is within ``prune_angle`` of an edge already traversed from i. Returns pruned indices."""
         p = self.place(i)
+        if not p.unexplored():
+            return []
         others = [j for j in self.graph.nodes if j != i]
         cs = np.array([self.place(j).c for j in others]) if others else np.zeros((0, 2))
         done_headings = [

@@ -223,3 +223,13 @@ def test_pack_stores_moves_and_ids_only_where_needed():
     m.place(0).candidates = [Candidate(heading=0.0, utility=1.0)] * 256
     with pytest.raises(ValueError, match="place 0 has more than 255"):
         m.pack()
+
+
+def test_dequantize_is_the_formula_for_every_code():
+    from bubble_explore.topomap import DESCRIPTOR_LOG_MAX, DESCRIPTOR_Q_SCALE, dequantize_descriptor
+
+    q = np.random.default_rng(3).integers(0, 256, size=(6, 16)).astype(np.uint8)
+    want = DESCRIPTOR_Q_SCALE * np.expm1(q.astype(np.float64) / 255.0 * DESCRIPTOR_LOG_MAX)
+    assert np.array_equal(dequantize_descriptor(q), want)
+    assert dequantize_descriptor(np.uint8(0)) == 0.0
+    assert dequantize_descriptor(np.uint8(255)) == pytest.approx(100.0)
