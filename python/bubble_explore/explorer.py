@@ -618,17 +618,16 @@ def _grid_csr(idx: np.ndarray, free: np.ndarray):
     from scipy.sparse import csr_matrix
 
     nx_, ny_ = idx.shape
-    pad = np.full((nx_ + 2, ny_ + 2), -1, dtype=np.int64)
+    pad = np.full((nx_ + 2, ny_ + 2), -1, dtype=np.int32)
     pad[1:-1, 1:-1] = idx
     nb = np.stack([pad[1 + du : nx_ + 1 + du, 1 + dv : ny_ + 1 + dv] for du, dv in _LINKS], -1)
-    nb = nb[free]  # (m, 4), rows in index order
-    ok = nb >= 0
-    m = nb.shape[0]
+    nb = nb[free].ravel()  # (m x 4): each free cell's 4 links in turn
+    at = np.flatnonzero(nb >= 0)
+    m = int(free.sum())
     indptr = np.zeros(m + 1, dtype=np.int32)
-    np.cumsum(ok.sum(axis=1), out=indptr[1:])
+    np.cumsum(np.bincount(at >> 2, minlength=m), out=indptr[1:])
     g = csr_matrix((m, m), dtype=np.float64)
-    g.data = np.broadcast_to(_LINK_LEN, nb.shape)[ok].copy()
-    g.indices, g.indptr = nb[ok].astype(np.int32), indptr
+    g.data, g.indices, g.indptr = _LINK_LEN[at & 3], nb[at], indptr
     return g
 
 
