@@ -550,6 +550,16 @@ def _find_openings_numpy(obs: Observation, config: ExploreConfig, obstacles=None
     return out
 
 
+def _sunflower(n: int = 64) -> np.ndarray:
+    """(n, 2) points spread evenly over the unit disc (a sunflower pattern)."""
+    k = np.arange(n) + 0.5
+    ang = k * math.pi * (3.0 - math.sqrt(5.0))
+    return np.sqrt(k / float(n))[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+
+
+_SUNFLOWER = _sunflower()
+_SUNFLOWER.flags.writeable = False
+
 _PAST = np.array([0.8, 1.2, 1.6, 2.0, 2.5, 3.0])  # how far past a gap's middle a move aims, m
 
 
@@ -1298,9 +1308,7 @@ class Explorer:
             if place.seen_ring is None:
                 return
             rad = float(np.percentile(place.seen_ring, 90)) / 10.0
-        k64 = np.arange(64) + 0.5
-        ang = k64 * math.pi * (3.0 - math.sqrt(5.0))
-        unit = np.sqrt(k64 / 64.0)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+        unit = _SUNFLOWER
         nb = rings.shape[1]
         # every open direction's 64 points at once (one point's test does not depend on the
         # others': the same values as one direction at a time)

@@ -158,6 +158,11 @@ def bubble_descriptor(
     sub = np.minimum(r[idx], max_range)  # +inf (open space) becomes max_range, NaN stays
     out = np.zeros((len(idx), harmonics), dtype=np.float64)
     ok = np.isfinite(sub)
+    if ok.all():  # nothing to fill (the mean of a row is then never used)
+        spec = np.abs(np.fft.rfft(sub, axis=1)) / n_pan
+        h = min(harmonics, spec.shape[1])
+        out[:, :h] = spec[:, :h]
+        return out.astype(np.float32)
     has = ok.any(axis=1)
     if has.any():
         rows_ok = sub[has]
