@@ -655,12 +655,13 @@ def footprint(obs: Observation, pose, max_points: int = 120) -> np.ndarray | Non
     Downward cells hit the ground at r cos(f2); +inf cells count as the max-range circle (for
     a downward parallel: where the ray would meet flat ground); NaN pans are left out."""
     r = obs.ranges
-    down = obs.tilts <= 1e-9
-    usable = np.flatnonzero(down & (np.isfinite(r).mean(axis=1) > 0.3))
-    usable = np.union1d(usable, np.flatnonzero(down & ((~np.isnan(r)).mean(axis=1) > 0.5)))
+    n = r.shape[1]
+    finite = np.count_nonzero(np.isfinite(r), axis=1) / n  # fractions per parallel
+    measured = np.count_nonzero(~np.isnan(r), axis=1) / n
+    usable = np.flatnonzero((obs.tilts <= 1e-9) & ((finite > 0.3) | (measured > 0.5)))
     if not usable.size:
         return None
-    j = int(usable.max())
+    j = int(usable[-1])
     row = r[j].copy()
     t = obs.tilts[j]
     open_d = obs.max_range * math.cos(t)
