@@ -10,7 +10,12 @@ threshold), so a run with exactly executed moves takes other turns after a few d
 (bench/ros_office.py measures both). Each move's target and the robot's true pose are checked
 separately: the closed loop lands within a few millimetres and milliradians of its goal and the
 odometry the map is built on stays within centimetres of the truth. The run is recorded with
-rosbag and replayed offline (``bubble-explore replay``) to the same decisions."""
+rosbag and replayed offline (``bubble-explore replay``) to the same decisions.
+
+The plain pure-Python run (moves executed exactly, ``bubble_explore.explore``) is compared in
+coarse structure: it also ends at the mother node, with about as many places (within 10 %), at
+least 80 % of the places of either run lie within tau_p of a place of the other (the same place
+by eq. 3.15), and none is farther than 3 tau_p (the office's rooms are 5 m across)."""
 
 import json
 import math
@@ -103,3 +108,35 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
     res = replay(rec)
     assert res.ok and res.decisions == info["moves"], res.to_dict()
     assert res.nodes == g.number_of_nodes()
+
+    # The plain pure-Python run of the same world and seed, moves executed exactly.
+    exact = _exact_run()
+    ex = exact.runs[0].explorer
+    assert ex.done
+    e = exact.graph.graph
+    n_ros, n_py = g.number_of_nodes(), e.number_of_nodes()
+    assert abs(n_ros - n_py) <= max(2, 0.1 * n_py), (n_ros, n_py)
+    a = np.array([tmap.place(n).c[:2] for n in g.nodes])
+    b = np.array([exact.graph.place(n).c[:2] for n in e.nodes])
+    gap = np.hypot(*(a[:, None, :] - b[None, :, :]).transpose(2, 0, 1))
+    tau = ex.config.tau_p()
+    for near in (gap.min(axis=1), gap.min(axis=0)):
+        assert np.mean(near < tau) >= 0.8 and near.max() < 3 * tau, np.round(near, 2)
+
+
+def _exact_run():
+    from pathlib import Path
+
+    from bubble_explore import sim
+    from bubble_explore.config import load_config
+    from bubble_explore.explorer import SimBackend, explore
+
+    cfg = load_config(Path(__file__).parents[2] / "ros1_driver" / "config" / "explore.yaml")
+
+    def backend(w, s, c, sd):
+        b = SimBackend(w, s, c, sd, hokuyo=True)
+        b.sensor.noise = False
+        return b
+
+    return explore(sim.office(seed=0), starts=[(1.0, 0.0, 0.0)], seed=0, config=cfg,
+                   backend_factory=backend)  # fmt: skip
