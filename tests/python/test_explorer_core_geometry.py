@@ -1,6 +1,8 @@
 """The explorer's per-bubble obstacle geometry in the C++ core (bubble/openings.hpp) against its
-numpy reference, bit for bit, on simulated bubbles: the explorer's graphs must not depend on
-which one runs. Ground truth: a wall at a known distance."""
+numpy reference on simulated bubbles: the same mask, and profile and free ranges equal to
+round-off (both do the same operations; only the last bit of sin/cos may differ between numpy's
+and the C library's on some CPUs), so the explorer's graphs do not depend on which one runs.
+Ground truth: a wall at a known distance."""
 
 import dataclasses
 import math
@@ -35,7 +37,7 @@ def _bubble(world, pose, cfg):
     [(sim.office(), (1.0, 0.0, 0.3)), (sim.office(), (3.0, 0.5, -2.0)),
      (sim.planetary(), (-0.2, -0.2, 0.0))],
 )  # fmt: skip
-def test_mask_profile_and_free_ranges_are_the_numpy_reference_bit_for_bit(world, pose):
+def test_mask_profile_and_free_ranges_are_the_numpy_reference(world, pose):
     cfg = ExploreConfig()
     obs = _bubble(world, pose, cfg)
     obs.ranges[0, :5] = np.nan  # no measurement, and open space, in the mix
@@ -44,16 +46,16 @@ def test_mask_profile_and_free_ranges_are_the_numpy_reference_bit_for_bit(world,
     ref = _obstacle_mask_numpy(obs, cfg.robot)
     assert mask.dtype == bool and ref.any() and not ref.all()
     assert np.array_equal(mask, ref)
-    assert np.array_equal(prof, _profile(obs, ref))
+    np.testing.assert_allclose(prof, _profile(obs, ref), rtol=1e-12, atol=1e-12)
     pans = np.random.default_rng(1).uniform(-7.0, 7.0, 300)
     keep = np.isfinite(prof)
     want = _free_ranges_numpy(pans, prof[keep], obs.pans[keep], cfg.robot.width_m)
     got = free_ranges(obs, pans, cfg)
     assert np.isfinite(want).any()
-    assert np.array_equal(got, want)
-    # asked again (memoized per bubble), one at a time or mixed: the same values
-    assert np.array_equal(free_ranges(obs, pans[::-1], cfg), want[::-1])
-    assert free_range(obs, float(pans[7]), cfg) == want[7]
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    # asked again (memoized per bubble), one at a time or mixed: the very same values
+    assert np.array_equal(free_ranges(obs, pans[::-1], cfg), got[::-1])
+    assert free_range(obs, float(pans[7]), cfg) == got[7]
 
 
 def test_free_range_to_a_wall_at_a_known_distance():
