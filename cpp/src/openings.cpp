@@ -159,21 +159,19 @@ bool MakeGap(const double* dh, const double* pans, const double* cp, const doubl
     }
     g->in_reach = std::hypot(mid[0], mid[1]) <= reach + w;
     g->depth = Median(d);
-    // in a wall: the returns beside the gap (3 pans each side) lie on the gap's line; the side
-    // before it counts back from the aim index a (as the reference does)
-    for (int a = 0; a < 6; ++a) {
-        const long side[6] = {a - 3, a - 2, a - 1, jr + 1, jr + 2, jr + 3};
-        bool wall = true;
-        for (long s : side) wall = wall && std::isfinite(dh[Mod(s, nn)]);
-        if (wall) {
-            for (long s : side) {
-                const long i = Mod(s, nn);
-                const double q0 = dh[i] * cp[i] - pl[0], q1 = dh[i] * sp[i] - pl[1];
-                if (!(std::fabs(Row2(q0, q1, nrm[0], nrm[1])) <= 0.1)) wall = false;
-            }
+    // in a wall: the returns beside the gap (3 pans each side of its flanks k and jr) lie on
+    // the gap's line; the same for every aim point
+    const long side[6] = {k - 3, k - 2, k - 1, jr + 1, jr + 2, jr + 3};
+    bool wall = true;
+    for (long s : side) wall = wall && std::isfinite(dh[Mod(s, nn)]);
+    if (wall) {
+        for (long s : side) {
+            const long i = Mod(s, nn);
+            const double q0 = dh[i] * cp[i] - pl[0], q1 = dh[i] * sp[i] - pl[1];
+            if (!(std::fabs(Row2(q0, q1, nrm[0], nrm[1])) <= 0.1)) wall = false;
         }
-        g->wall[a] = wall;
     }
+    for (int a = 0; a < 6; ++a) g->wall[a] = wall;
     return true;
 }
 

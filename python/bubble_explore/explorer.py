@@ -600,9 +600,9 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
     if float(np.hypot(*mid)) <= ex.abeam_stretch * ex.step_m + w:  # a way through in reach
         fr = free_ranges(obs, tp, config, obstacles)
         ok = np.nonzero(fr - ex.margin_m >= cross + 0.3)[0]
-    k = int(ok[0]) if ok.size else 0
+    a = int(ok[0]) if ok.size else 0  # the aim point
     depth = _median(np.minimum(d, obs.max_range).tolist())
-    # in a wall: the returns beside the gap (3 pans each side) lie on the gap's line
+    # in a wall: the returns beside the gap (3 pans each side of its flanks) lie on its line
     side = np.array([k - 3, k - 2, k - 1, jr + 1, jr + 2, jr + 3]) % n
     sd = dh[side]
     wall = bool(np.all(np.isfinite(sd)))
@@ -610,7 +610,7 @@ def _opening(obs, config, obstacles, dh, k, j, n, step, min_w, cp, sp):
         q = np.column_stack([sd * cp[side], sd * sp[side]]) - pl
         wall = bool(np.max(np.abs(q @ nrm)) <= 0.1)
     return Opening(pl, pr, w, (float(pans[run[0]]), float(pans[run[-1]])), run.size * step,
-                   depth, mid, float(tp[k]), float(dist[k]), float(cross[k]),
+                   depth, mid, float(tp[a]), float(dist[a]), float(cross[a]),
                    bool(ok.size), nrm, wall)  # fmt: skip
 
 

@@ -98,3 +98,30 @@ def test_without_openings_the_thesis_directions_are_unchanged():
     pans = sorted(round(p, 6) for p, _ in default_directions(cfg)(obs))
     got = sorted(round(c.pan, 6) for c in ex.map.place(0).candidates)
     assert got == pans and all(c.length is None for c in ex.map.place(0).candidates)
+
+
+def _gap_world(walls: bool):
+    """Flat ground with a 1.2 m gap straight ahead (x = 3 m, y in [-0.6, 0.6]): between two 4 m
+    wall segments (a door), or between two 0.4 m posts standing alone."""
+    from bubble_explore.sim.mesh import HeightField
+    from bubble_explore.sim.worlds import World, make_box, make_wall
+
+    g = HeightField([-10.0, 10.0], [-10.0, 10.0], np.zeros((2, 2)))
+    if walls:
+        parts = [make_wall(g, (3.0, 0.6), (3.0, 4.6)), make_wall(g, (3.0, -0.6), (3.0, -4.6))]
+    else:
+        parts = [
+            make_box(g, (3.0, 0.8), (0.4, 0.4, 1.0)),
+            make_box(g, (3.0, -0.8), (0.4, 0.4, 1.0)),
+        ]
+    return World("gap", g, parts)
+
+
+@pytest.mark.parametrize("walls", [True, False])
+def test_an_opening_is_a_door_only_when_the_returns_beside_it_continue_its_line(walls):
+    cfg = _cfg()
+    pose = (0.0, 0.0, 0.0)
+    _, obs = _sense(_gap_world(walls), pose, cfg)
+    o = _door(find_openings(obs, cfg), (3.0, 0.0), pose)
+    assert o is not None and o.passable
+    assert o.wall == walls
