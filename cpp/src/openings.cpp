@@ -7,6 +7,10 @@
 #include <cmath>
 #include <limits>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace bubble {
 
 namespace {
@@ -30,11 +34,52 @@ void ObstacleMask(const double* ranges, std::size_t n_tilt, std::size_t n_pan, c
     double* __restrict dhp = dh.data();
     double* __restrict zp = z.data();
     std::uint8_t* __restrict mp = mask;
+    std::size_t j0 = 0;  // the pans up to j0 done two at a time (SSE2), the rest one by one
+#if defined(__SSE2__)
+    j0 = n_pan & ~std::size_t{1};
+    const __m128d sign = _mm_set1_pd(-0.0), nan = _mm_set1_pd(kNaN), inf = _mm_set1_pd(kInf);
+    const __m128d zero = _mm_setzero_pd(), two = _mm_set1_pd(2.0), floor3 = _mm_set1_pd(0.03);
+    const __m128d half = _mm_set1_pd(0.5), vslope = _mm_set1_pd(slope);
+    const __m128d vstep = _mm_set1_pd(max_step), vh0 = _mm_set1_pd(sensor_height);
+    for (std::size_t j = 0; j < j0; j += 2) _mm_storeu_pd(profile + j, inf);
+    // row by row (a row's steep tests read only the rows below it): the same IEEE operations
+    // as the scalar loops below, two lanes at a time; selects by masks, min_pd is a < b ? a : b
+    for (std::size_t i = 0; i < n_tilt; ++i) {
+        const __m128d up = tilt[i] >= -1e-9 ? _mm_castsi128_pd(_mm_set1_epi32(-1)) : zero;
+        const __m128d ct = _mm_set1_pd(cos_tilt[i]), st = _mm_set1_pd(sin_tilt[i]);
+        const std::size_t o = i * n_pan;
+        for (std::size_t j = 0; j < j0; j += 2) {
+            const __m128d r = _mm_loadu_pd(ranges + o + j);
+            const __m128d fin = _mm_cmpeq_pd(_mm_sub_pd(r, r), zero);  // inf - inf, NaN: NaN
+            const __m128d h =
+                _mm_or_pd(_mm_and_pd(fin, _mm_mul_pd(r, ct)), _mm_andnot_pd(fin, nan));
+            const __m128d zz = _mm_or_pd(_mm_and_pd(fin, _mm_add_pd(vh0, _mm_mul_pd(r, st))),
+                                         _mm_andnot_pd(fin, nan));
+            _mm_storeu_pd(dhp + o + j, h);
+            _mm_storeu_pd(zp + o + j, zz);
+            __m128d m = _mm_and_pd(
+                fin, _mm_or_pd(up, _mm_and_pd(_mm_cmpgt_pd(zz, vstep), _mm_cmplt_pd(h, two))));
+            for (std::size_t k : {1, 3, 6}) {  // short and longer baselines
+                if (k > i) break;
+                const std::size_t b = o - k * n_pan + j;
+                const __m128d dz = _mm_sub_pd(zz, _mm_loadu_pd(zp + b));
+                const __m128d dd = _mm_sub_pd(h, _mm_loadu_pd(dhp + b));
+                const __m128d pos = _mm_mul_pd(half, _mm_add_pd(dd, _mm_andnot_pd(sign, dd)));
+                m = _mm_or_pd(m, _mm_cmpgt_pd(dz, _mm_add_pd(floor3, _mm_mul_pd(vslope, pos))));
+            }
+            const __m128d v = _mm_or_pd(_mm_and_pd(m, h), _mm_andnot_pd(m, inf));
+            _mm_storeu_pd(profile + j, _mm_min_pd(v, _mm_loadu_pd(profile + j)));
+            const int bits = _mm_movemask_pd(m);
+            mp[o + j] = bits & 1;
+            mp[o + j + 1] = (bits >> 1) & 1;
+        }
+    }
+#endif
     for (std::size_t i = 0; i < n_tilt; ++i) {
         const bool up = tilt[i] >= -1e-9;
         const double ct = cos_tilt[i], st = sin_tilt[i];
         const double* __restrict row = ranges + i * n_pan;
-        for (std::size_t j = 0; j < n_pan; ++j) {
+        for (std::size_t j = j0; j < n_pan; ++j) {
             const std::size_t c = i * n_pan + j;
             const double r = row[j];
             const bool finite = std::isfinite(r);
@@ -48,17 +93,20 @@ void ObstacleMask(const double* ranges, std::size_t n_tilt, std::size_t n_pan, c
     for (std::size_t k : {1, 3, 6}) {  // short and longer baselines: faces, too-steep slopes
         if (k >= n_tilt) break;
         const std::size_t off = k * n_pan;
-        for (std::size_t c = off; c < n; ++c) {
-            const double dz = zp[c] - zp[c - off];
-            const double dd = dhp[c] - dhp[c - off];
-            // dz and dd are NaN together (a non-finite return): dz > ... is then false, as in numpy
-            // max(dd, 0) as numpy gives it (NaN stays NaN), without a branch: vectorized
-            mp[c] |= dz > 0.03 + slope * (0.5 * (dd + std::fabs(dd)));
+        for (std::size_t i = k; i < n_tilt; ++i) {
+            for (std::size_t j = j0; j < n_pan; ++j) {
+                const std::size_t c = i * n_pan + j;
+                const double dz = zp[c] - zp[c - off];
+                const double dd = dhp[c] - dhp[c - off];
+                // dz and dd are NaN together (a non-finite return): dz > ... is then false, as in
+                // numpy; max(dd, 0) as numpy gives it (NaN stays NaN), without a branch
+                mp[c] |= dz > 0.03 + slope * (0.5 * (dd + std::fabs(dd)));
+            }
         }
     }
-    for (std::size_t j = 0; j < n_pan; ++j) profile[j] = kInf;
+    for (std::size_t j = j0; j < n_pan; ++j) profile[j] = kInf;
     for (std::size_t i = 0; i < n_tilt; ++i) {
-        for (std::size_t j = 0; j < n_pan; ++j) {
+        for (std::size_t j = j0; j < n_pan; ++j) {
             const std::size_t c = i * n_pan + j;
             const double v = mp[c] ? dhp[c] : kInf;
             profile[j] = v < profile[j] ? v : profile[j];

@@ -62,6 +62,57 @@ TEST(ObstacleMask, WallAheadIsTheProfile) {
     }
 }
 
+// the mask and profile cell by cell from the rules of openings.hpp (the numpy reference's
+// operations), on random returns with gaps, +inf, steps and odd and even pan counts (the
+// two-lane path and its one-by-one tail)
+TEST(ObstacleMask, MatchesTheCellByCellRulesExactly) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (int trial = 0; trial < 200; ++trial) {
+        const std::size_t nt = 1 + rng() % 12, np_ = 1 + rng() % 21;
+        const double h = 0.2 + u(rng), step = 0.05 + 0.3 * u(rng);
+        const double slope = std::tan((5.0 + 35.0 * u(rng)) * M_PI / 180);
+        std::vector<double> tilt(nt), c(nt), s(nt), r(nt * np_);
+        for (std::size_t i = 0; i < nt; ++i) {
+            tilt[i] = u(rng) < 0.15 ? 0.0 : -0.6 + 0.7 * (static_cast<double>(i) + u(rng)) / nt;
+            c[i] = std::cos(tilt[i]);
+            s[i] = std::sin(tilt[i]);
+        }
+        for (double& v : r) {
+            const double q = u(rng);
+            v = q < 0.1 ? nan : q < 0.2 ? kInf : q < 0.25 ? 0.0 : 30.0 * u(rng);
+        }
+        std::vector<std::uint8_t> mask(r.size());
+        std::vector<double> prof(np_);
+        bubble::ObstacleMask(r.data(), nt, np_, tilt.data(), c.data(), s.data(), h, step, slope,
+                             mask.data(), prof.data());
+        auto dh = [&](std::size_t i, std::size_t j) {
+            const double v = r[i * np_ + j];
+            return std::isfinite(v) ? v * c[i] : nan;
+        };
+        auto z = [&](std::size_t i, std::size_t j) {
+            const double v = r[i * np_ + j];
+            return std::isfinite(v) ? h + v * s[i] : nan;
+        };
+        for (std::size_t j = 0; j < np_; ++j) {
+            double best = kInf;
+            for (std::size_t i = 0; i < nt; ++i) {
+                const bool fin = std::isfinite(r[i * np_ + j]);
+                bool m = fin && (tilt[i] >= -1e-9 || (z(i, j) > step && dh(i, j) < 2.0));
+                for (std::size_t k : {1, 3, 6}) {
+                    if (k > i) continue;
+                    const double dz = z(i, j) - z(i - k, j), dd = dh(i, j) - dh(i - k, j);
+                    m = m || dz > 0.03 + slope * (dd > 0 ? dd : (std::isnan(dd) ? dd : 0.0));
+                }
+                EXPECT_EQ(mask[i * np_ + j], m ? 1 : 0) << "trial " << trial;
+                if (m && dh(i, j) < best) best = dh(i, j);
+            }
+            EXPECT_EQ(prof[j], best) << "trial " << trial << " pan " << j;
+        }
+    }
+}
+
 TEST(FreeRanges, WallAheadBehindAndBeside) {
     // points 2 m ahead (pan 0), 1 m behind (pan pi) and 1 m to the left (pan pi / 2)
     std::vector<double> d = {2.0, 1.0, 1.0}, pg = {0.0, M_PI, M_PI / 2};
