@@ -764,6 +764,10 @@ class Explorer:
         self._via: dict | None = None  # the second leg of a move through an opening
         self._reopened = 0  # times failed driven edges were tried again (way home cut off)
         self._recenter: int | None = None  # node the robot last moved back onto
+        # the seen-ground pruning's inputs per node when it last pruned nothing more, and the
+        # places' rings: the same inputs give the same answer, so it is not computed again
+        self._seen_memo: dict = {}
+        self._rings_memo: tuple | None = None
         if self.config.explorer.detour_tries > 0:
             import scipy.ndimage  # noqa: F401  (the detour's planner; imported once here)
             import scipy.sparse.csgraph  # noqa: F401
@@ -1309,6 +1313,12 @@ class Explorer:
             if place.seen_ring is None:
                 return
             rad = float(np.percentile(place.seen_ring, 90)) / 10.0
+        key = (self._rings_memo[0], rad, ex.prune_seen, ex.step_m, ex.margin_m, self.bounds,
+               ex.cap_by_free_range, float(place.pose[0]), float(place.pose[1]),
+               tuple((k, c.heading, c.free_range, c.length) for k, c in
+                     ((k, place.candidates[k]) for k in open_)))  # fmt: skip
+        if self._seen_memo.get(i) == key:
+            return  # the same targets against the same rings: nothing more to prune
         unit = _SUNFLOWER
         nb = rings.shape[1]
         # every open direction's 64 points at once (one point's test does not depend on the
@@ -1331,14 +1341,21 @@ class Explorer:
         for k, m, s_ in zip(open_, n_in, n_seen):
             if m == 0 or s_ / m >= ex.prune_seen:
                 place.candidates[k].status = Status.PRUNED
+        left = [k for k in open_ if place.candidates[k].status == Status.UNEXPLORED]
+        self._seen_memo[i] = key[:-1] + (tuple(v for v in key[-1] if v[0] in left),)
 
     def _rings(self):
         """(centres (N, 2), seen-ring radii (N, bins) in m) of the places that have a ring."""
         ps = [p for p in self.map.places() if p.seen_ring is not None]
         if not ps:
             return None, None
+        token = tuple((id(p), id(p.seen_ring), p.pose[0], p.pose[1]) for p in ps)
+        memo = self._rings_memo
+        if memo is not None and memo[0] == token:
+            return memo[1], memo[2]
         cs = np.array([p.c for p in ps], dtype=np.float64)
         rings = np.array([p.seen_ring for p in ps], dtype=np.float64) / 10.0
+        self._rings_memo = (token, cs, rings, ps)  # the places kept: their ids stay theirs
         return cs, rings
 
     def _nearest_open(self) -> int | None:
