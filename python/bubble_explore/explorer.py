@@ -49,6 +49,7 @@ Choices (documented, configurable in :class:`bubble_explore.config.ExplorerConfi
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -641,6 +642,37 @@ def _grid_csr(idx: np.ndarray, free: np.ndarray):
     return g
 
 
+@functools.lru_cache(maxsize=16)
+def _disc(cell: float, limit: float) -> tuple:
+    """Offsets (du, dv) of the cells whose distance sqrt(du^2 + dv^2) * cell (as
+    ndimage.distance_transform_edt(...) * cell forms it) is not above ``limit``."""
+    s = 0  # the least squared cell distance whose clearance exceeds the limit
+    while not math.sqrt(float(s)) * cell > limit:
+        s += 1
+    n = math.isqrt(s) + 1
+    du, dv = np.mgrid[-n : n + 1, -n : n + 1]
+    keep = du * du + dv * dv < s
+    return du[keep], dv[keep]
+
+
+def _near_cells(occ: np.ndarray, cell: float, limit: float) -> np.ndarray:
+    """Cells of the grid whose clearance, ``ndimage.distance_transform_edt(~occ) * cell``,
+    is not above ``limit``: the same mask, without the full transform."""
+    if not occ.any():  # no obstacle cell: the transform's own answer
+        from scipy import ndimage
+
+        return ~(ndimage.distance_transform_edt(~occ) * cell > limit)
+    du, dv = _disc(float(cell), float(limit))
+    ox, oy = np.nonzero(occ)
+    x = (ox[:, None] + du[None, :]).ravel()
+    y = (oy[:, None] + dv[None, :]).ravel()
+    nx_, ny_ = occ.shape
+    k = (x >= 0) & (x < nx_) & (y >= 0) & (y < ny_)
+    near = np.zeros(occ.shape, dtype=bool)
+    near[x[k], y[k]] = True
+    return near
+
+
 def _median(v: list) -> float:
     """np.median of a short list of floats (no NaN), without numpy's overhead: the middle
     value, or the mean of the two middle ones."""
@@ -1202,7 +1234,6 @@ class Explorer:
         it. The leg goes to the farthest point of that way in straight sight, so it aims
         through the middle of a door rather than at its frame. (None, None) when no leg of
         ``min_step_m`` is free."""
-        from scipy import ndimage
         from scipy.sparse.csgraph import dijkstra
 
         ex = self.config.explorer
@@ -1234,9 +1265,12 @@ class Explorer:
         iy = np.round((dh[keep] * np.sin(obs.pans[keep]) - lo[1]) / cell).astype(int)
         keep = (ix >= 0) & (ix < nx_) & (iy >= 0) & (iy < ny_)
         occ[ix[keep], iy[keep]] = True
-        clear = ndimage.distance_transform_edt(~occ) * cell
         half_w = 0.5 * self.config.robot.width_m
-        free = clear > half_w + ex.detour_clearance_m
+        # clearance > half_w + detour_clearance_m, and > half_w + 0.02 for the sight lines: by
+        # stamping the discs round the obstacle cells (the cells whose distance to the nearest,
+        # sqrt(s) cell as the exact Euclidean distance transform gives it, is not above it)
+        free = ~_near_cells(occ, cell, half_w + ex.detour_clearance_m)
+        clear_sight = ~_near_cells(occ, cell, half_w + 0.02)
         du, dv = np.arange(nx_)[:, None] - i0, np.arange(ny_)[None, :] - j0
         free |= np.hypot(du, dv) * cell <= 0.3  # the robot's spot: it stands there
         # shortest ways from the robot over the free cells (8-connected)
@@ -1254,7 +1288,7 @@ class Explorer:
         while k >= 0 and k != start:
             path.append(k)
             k = int(pred[k])
-        sight = free | (clear > half_w + 0.02)
+        sight = free | clear_sight
         # from the far end: the farthest point in straight sight, in reach; the sight lines of
         # all the points in reach sampled at once (np.linspace(0, p, q) per point: i p / (q - 1)
         # with the last sample p itself)
