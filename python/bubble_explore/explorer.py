@@ -1526,9 +1526,6 @@ class Explorer:
 
     def _assign(self, obs: Observation, act: Action, ok: bool = True) -> int:
         m = self.config.map
-        desc = bubble_descriptor(
-            obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
-        )
         if act.kind == "backtrack" and act.target is not None:
             # returning on purpose to a known place: it is that place when the move was
             # driven (within 2 tau_p of where the map has it) or stopped within tau_p of it
@@ -1539,6 +1536,10 @@ class Explorer:
                 if self.config.explorer.relocalize:
                     self.pose[:2] = tgt.c  # re-localize on the known place
                 return act.target
+        # the descriptor only where the node assigner needs it (not on a planned return)
+        desc = bubble_descriptor(
+            obs.ranges, m.descriptor_rows, m.descriptor_harmonics, obs.max_range
+        )
         a = self.map.assign(self.pose, desc)
         self.closures.append(
             ClosureRecord(
