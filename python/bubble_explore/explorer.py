@@ -428,7 +428,7 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
         return []
     dh = obstacle_profile(obs, config, obstacles)
     pans = obs.pans
-    step = float(np.median(np.diff(pans))) if n > 1 else 0.0
+    step = _pan_step(pans)
     circular = (pans[-1] - pans[0]) + 1.5 * step >= 2 * math.pi
     nxt = np.roll(np.arange(n), -1)
     with np.errstate(invalid="ignore"):
@@ -472,6 +472,21 @@ def find_openings(obs: Observation, config: ExploreConfig, obstacles=None) -> li
         out.append(Opening(e[0:2].copy(), e[2:4].copy(), float(e[4]), (pn, pn), 0.0, 0.0,
                            e[5:7].copy(), pn, d, d, False, e[7:9].copy()))  # fmt: skip
     return out
+
+
+_PAN_STEPS: dict = {}  # pans (bytes) -> their median step: every bubble of a sensor has the same
+
+
+def _pan_step(pans: np.ndarray) -> float:
+    """The median step of the pans (0 for one pan), kept per set of pans."""
+    key = pans.tobytes()
+    step = _PAN_STEPS.get(key)
+    if step is None:
+        step = float(np.median(np.diff(pans))) if pans.size > 1 else 0.0
+        if len(_PAN_STEPS) >= 16:
+            _PAN_STEPS.clear()
+        _PAN_STEPS[key] = step
+    return step
 
 
 def _find_openings_numpy(obs: Observation, config: ExploreConfig, obstacles=None) -> list:
@@ -1293,8 +1308,8 @@ class Explorer:
         # all the points in reach sampled at once (np.linspace(0, p, q) per point: i p / (q - 1)
         # with the last sample p itself)
         legs = []
-        for k in path:
-            px, py = (cx[k] - i0) * cell, (cy[k] - j0) * cell
+        at = np.array(path, dtype=np.int64)  # the way's cells, their offsets at once
+        for px, py in zip(((cx[at] - i0) * cell).tolist(), ((cy[at] - j0) * cell).tolist()):
             d = math.hypot(px, py)
             if ex.min_step_m <= d <= ex.detour_m:
                 legs.append((px, py, d, max(2, int(d / (0.5 * cell)))))
