@@ -646,8 +646,11 @@ def _grid_csr(idx: np.ndarray, free: np.ndarray):
     nx_, ny_ = idx.shape
     pad = np.full((nx_ + 2, ny_ + 2), -1, dtype=np.int32)
     pad[1:-1, 1:-1] = idx
-    nb = np.stack([pad[1 + du : nx_ + 1 + du, 1 + dv : ny_ + 1 + dv] for du, dv in _LINKS], -1)
-    nb = nb[free].ravel()  # (m x 4): each free cell's 4 links in turn
+    # (m x 4): each free cell's 4 links in turn (each link's free cells picked on its own view)
+    nb = np.stack(
+        [pad[1 + du : nx_ + 1 + du, 1 + dv : ny_ + 1 + dv][free] for du, dv in _LINKS], -1
+    )
+    nb = nb.ravel()
     at = np.flatnonzero(nb >= 0)
     m = int(free.sum())
     indptr = np.zeros(m + 1, dtype=np.int32)
