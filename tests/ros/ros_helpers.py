@@ -135,3 +135,15 @@ def clear_params() -> None:
                 master.deleteParam(top)
             except rosgraph.MasterError:
                 pass
+
+
+# The emulated base is faster than the Jaguar (1 m/s, 0.4 rad/s) to keep the tests short.
+SIM_SPEED = ("max_linear:=2.0", "max_angular:=4.0")
+
+
+def start_sim(procs, *args, speed=SIM_SPEED, name: str = "sim"):
+    """``roslaunch bubble_explore_driver sim.launch`` (emulators, driver, explorer) with its
+    devices on free ports, the base at ``speed``, and the launch ``args``."""
+    return procs.start(name, "roslaunch", "bubble_explore_driver", "sim.launch",
+                       f"jaguar_port:={free_port()}", f"hokuyo_port:={free_port()}", *speed,
+                       *args)  # fmt: skip

@@ -5,7 +5,7 @@ import json
 import math
 
 import numpy as np
-from ros_helpers import DRIVER, Topic, free_port, wait_for
+from ros_helpers import DRIVER, Topic, start_sim, wait_for
 
 
 def ring_cloud(radius=4.0, height=0.4, gap_deg=25.0):
@@ -32,15 +32,8 @@ def test_explorer_from_pointcloud2(roscore, rosnode, procs, tmp_path):
     bubble = Topic(rosnode, "/robot_0/explorer/bubble", Image)
     truth = Topic(rosnode, "/robot_0/ground_truth", Odometry)
     pub = rosnode.Publisher("/robot_0/points", PointCloud2, queue_size=2)
-    procs.start(
-        "sim",
-        "roslaunch",
-        "bubble_explore_driver",
-        "sim.launch",
-        f"jaguar_port:={free_port()}",
-        f"hokuyo_port:={free_port()}",
-        "max_linear:=2.0",
-        "max_angular:=4.0",
+    start_sim(
+        procs,
         "explore:=false",
     )
     procs.start(

@@ -21,7 +21,7 @@ import json
 import math
 
 import numpy as np
-from ros_helpers import Topic, free_port, wait_for
+from ros_helpers import Topic, start_sim, wait_for
 
 # The emulated base is faster than the Jaguar (1 m/s, 0.4 rad/s) to keep the mission short.
 FAST = ("max_linear:=4.0", "max_angular:=12.0", "linear_decel:=15.0", "angular_decel:=80.0")
@@ -36,18 +36,13 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
     cmd = rosnode.Publisher("/robot_0/explorer/command", String, queue_size=5)
     map_dir = tmp_path / "map"
     bag = tmp_path / "run.bag"
-    sim = procs.start(
-        "sim",
-        "roslaunch",
-        "bubble_explore_driver",
-        "sim.launch",
-        f"jaguar_port:={free_port()}",
-        f"hokuyo_port:={free_port()}",
-        *FAST,
+    sim = start_sim(
+        procs,
         f"map_dir:={map_dir}",
         "autostart:=false",
         "record:=true",
         f"bag:={bag}",
+        speed=FAST,
     )
 
     # Start once the bag records the truth and the explorer's records (the first bubble too).

@@ -5,7 +5,7 @@ import json
 import os
 import signal
 
-from ros_helpers import DRIVER, Topic, free_port, wait_for
+from ros_helpers import DRIVER, Topic, start_sim, wait_for
 
 MOVES = 4
 
@@ -34,15 +34,8 @@ def test_kill_and_restart_resumes(roscore, rosnode, procs, tmp_path):
 
     state = Topic(rosnode, "/robot_0/explorer/state", String)
     map_dir = tmp_path / "map"
-    sim = procs.start(
-        "sim",
-        "roslaunch",
-        "bubble_explore_driver",
-        "sim.launch",
-        f"jaguar_port:={free_port()}",
-        f"hokuyo_port:={free_port()}",
-        "max_linear:=2.0",
-        "max_angular:=4.0",
+    sim = start_sim(
+        procs,
         "explore:=false",
     )
 

@@ -7,7 +7,7 @@ import re
 import subprocess
 import time
 
-from ros_helpers import DRIVER, ROOT, Topic, free_port, wait_for
+from ros_helpers import DRIVER, ROOT, Topic, start_sim, wait_for
 
 
 def test_jaguar_launch_requires_robot_ip(roscore):
@@ -51,15 +51,8 @@ def test_start_pause_resume_stop(roscore, rosnode, procs, tmp_path):
     state = Topic(rosnode, "/robot_0/explorer/state", String)
     truth = Topic(rosnode, "/robot_0/ground_truth", Odometry)
     cmd = rosnode.Publisher("/robot_0/explorer/command", String, queue_size=5)
-    procs.start(
-        "sim",
-        "roslaunch",
-        "bubble_explore_driver",
-        "sim.launch",
-        f"jaguar_port:={free_port()}",
-        f"hokuyo_port:={free_port()}",
-        "max_linear:=2.0",
-        "max_angular:=4.0",
+    start_sim(
+        procs,
         "autostart:=false",
         f"map_dir:={tmp_path / 'map'}",
     )

@@ -4,7 +4,7 @@ it, stops and reconnects, the hokuyo node reconnects, and the mission completes.
 import json
 import time
 
-from ros_helpers import Topic, free_port, wait_for
+from ros_helpers import Topic, start_sim, wait_for
 
 MOVES = 3
 
@@ -15,15 +15,8 @@ def test_mission_survives_a_3s_link_loss(roscore, rosnode, procs, tmp_path):
     state = Topic(rosnode, "/robot_0/explorer/state", String)
     link = Topic(rosnode, "/robot_0/jaguar_base/link_up", Bool)
     cut = rosnode.Publisher("/emulator/disconnect", Float64, queue_size=1, latch=False)
-    procs.start(
-        "sim",
-        "roslaunch",
-        "bubble_explore_driver",
-        "sim.launch",
-        f"jaguar_port:={free_port()}",
-        f"hokuyo_port:={free_port()}",
-        "max_linear:=2.0",
-        "max_angular:=4.0",
+    start_sim(
+        procs,
         f"max_moves:={MOVES}",
         f"map_dir:={tmp_path / 'map'}",
     )
