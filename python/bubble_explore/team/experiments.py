@@ -109,7 +109,7 @@ def table_4_1(
     rows = []
     for strat in strategies:
         for n in (2, 3, 4):
-            moves, dist, area, total, time, cov, ratio_t, ratio_c, overlap = ([] for _ in range(9))
+            pairs = []  # (team metrics, its single-robot reference) per run
             for kind, sets in start_sets(n).items():
                 for si, st in enumerate(sets):
                     for seed in seeds:
@@ -117,39 +117,40 @@ def table_4_1(
                         res = explore_team(w, st, strat, seed=seed, params=params)
                         if examples is not None and seed == seeds[0]:
                             examples[(str(strat), n, kind, si)] = res
-                        m = res.metrics
-                        moves += [r["moves"] for r in m["per_robot"]]
-                        dist += [r["distance_m"] for r in m["per_robot"]]
-                        area += [r["area_m2"] for r in m["per_robot"]]
-                        total.append(m["area_m2"])
-                        time.append(m["mission_time_s"])
-                        cov.append(m["true_coverage_m2"])
-                        overlap.append(m["overlap"])
-                        ratio_t.append(m["mission_time_s"] / ref["mission_time_s"])
-                        ratio_c.append(m["true_coverage_m2"] / ref["true_coverage_m2"])
-            th = THESIS_TABLE_4_1[n]
-            rows.append(
-                {
-                    "strategy": strat if isinstance(strat, str) else strat.name,
-                    "robots": n,
-                    "moves_per_robot": _summ(moves),
-                    "distance_per_robot_m": _summ(dist),
-                    "area_per_robot_km2": {k: round(v / 1000.0, 3) for k, v in _summ(area).items()},
-                    "total_area_km2": round(float(np.mean(total)) / 1000.0, 3),
-                    "true_coverage_m2": round(float(np.mean(cov)), 1),
-                    "mission_time_s": round(float(np.mean(time)), 1),
-                    "time_vs_single": _summ(ratio_t),
-                    "coverage_vs_single": _summ(ratio_c),
-                    "overlap": _summ(overlap),
-                    "runs": len(time),
-                    "thesis": {
-                        "distance_per_robot": {"mean": th[0], "std": th[1]},
-                        "area_per_robot_km2": {"mean": th[2], "std": th[3]},
-                        "total_area_km2": th[4],
-                    },
-                }
-            )
+                        pairs.append((res.metrics, ref))
+            name = strat if isinstance(strat, str) else strat.name
+            rows.append({**table_4_1_row(name, n, pairs), "runs": len(pairs)})
     return rows
+
+
+def table_4_1_row(strategy: str, n: int, pairs) -> dict:
+    """One Table 4.1 row from ``pairs`` of (team metrics, single-robot reference metrics):
+    per-robot moves, distance and area (mean, std), total area, true coverage, mission time,
+    both against the single robot, and overlap, beside the thesis' numbers."""
+    per_robot = [r for m, _ in pairs for r in m["per_robot"]]
+    team = [m for m, _ in pairs]
+    area = _summ([r["area_m2"] for r in per_robot])
+    th = THESIS_TABLE_4_1[n]
+    return {
+        "strategy": strategy,
+        "robots": n,
+        "moves_per_robot": _summ([r["moves"] for r in per_robot]),
+        "distance_per_robot_m": _summ([r["distance_m"] for r in per_robot]),
+        "area_per_robot_km2": {k: round(v / 1000.0, 3) for k, v in area.items()},
+        "total_area_km2": round(float(np.mean([m["area_m2"] for m in team])) / 1000.0, 3),
+        "true_coverage_m2": round(float(np.mean([m["true_coverage_m2"] for m in team])), 1),
+        "mission_time_s": round(float(np.mean([m["mission_time_s"] for m in team])), 1),
+        "time_vs_single": _summ([m["mission_time_s"] / r["mission_time_s"] for m, r in pairs]),
+        "coverage_vs_single": _summ(
+            [m["true_coverage_m2"] / r["true_coverage_m2"] for m, r in pairs]
+        ),
+        "overlap": _summ([m["overlap"] for m in team]),
+        "thesis": {
+            "distance_per_robot": {"mean": th[0], "std": th[1]},
+            "area_per_robot_km2": {"mean": th[2], "std": th[3]},
+            "total_area_km2": th[4],
+        },
+    }
 
 
 def figure_4_5(

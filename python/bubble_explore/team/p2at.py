@@ -21,9 +21,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
-
-from bubble_explore.team.experiments import THESIS_STARTS, THESIS_TABLE_4_1, _summ, start_sets
+from bubble_explore.team.experiments import (
+    THESIS_STARTS,
+    _summ,
+    start_sets,
+    table_4_1_row,
+)
 from bubble_explore.team.simulation import Faults
 
 
@@ -107,7 +110,7 @@ def table_4_1(ds: P2atMet, strategies=("thesis", "coverage"), sizes=(2, 3, 4), e
     single: dict = {}
     for strat in strategies:
         for n in sizes:
-            moves, dist, area, total, tmis, cov, rt, rc, ov, runs = ([] for _ in range(10))
+            pairs, runs = [], []
             for kind, si, st in _cases(n):
                 for s in st:
                     if tuple(s) not in single:
@@ -117,43 +120,14 @@ def table_4_1(ds: P2atMet, strategies=("thesis", "coverage"), sizes=(2, 3, 4), e
                 if examples is not None:
                     examples[(strat, n, kind, si)] = res
                 m = res.metrics
-                moves += [r["moves"] for r in m["per_robot"]]
-                dist += [r["distance_m"] for r in m["per_robot"]]
-                area += [r["area_m2"] for r in m["per_robot"]]
-                total.append(m["area_m2"])
-                tmis.append(m["mission_time_s"])
-                cov.append(m["true_coverage_m2"])
-                ov.append(m["overlap"])
-                rt.append(m["mission_time_s"] / ref["mission_time_s"])
-                rc.append(m["true_coverage_m2"] / ref["true_coverage_m2"])
+                pairs.append((m, ref))
                 runs.append({"kind": kind, "set": si, "thesis_starts": [list(s) for s in st],
                              "mission_time_s": m["mission_time_s"], "area_m2": m["area_m2"],
                              "true_coverage_m2": m["true_coverage_m2"], "overlap": m["overlap"],
                              "single_time_s": ref["mission_time_s"],
                              "single_true_coverage_m2": ref["true_coverage_m2"]})  # fmt: skip
-            th = THESIS_TABLE_4_1[n]
-            rows.append(
-                {
-                    "engine": "explorer (p2at_met-like, nearest scan)",
-                    "strategy": strat,
-                    "robots": n,
-                    "moves_per_robot": _summ(moves),
-                    "distance_per_robot_m": _summ(dist),
-                    "area_per_robot_km2": {k: round(v / 1e3, 3) for k, v in _summ(area).items()},
-                    "total_area_km2": round(float(np.mean(total)) / 1e3, 3),
-                    "true_coverage_m2": round(float(np.mean(cov)), 1),
-                    "mission_time_s": round(float(np.mean(tmis)), 1),
-                    "time_vs_single": _summ(rt),
-                    "coverage_vs_single": _summ(rc),
-                    "overlap": _summ(ov),
-                    "runs": runs,
-                    "thesis": {
-                        "distance_per_robot": {"mean": th[0], "std": th[1]},
-                        "area_per_robot_km2": {"mean": th[2], "std": th[3]},
-                        "total_area_km2": th[4],
-                    },
-                }
-            )
+            rows.append({"engine": "explorer (p2at_met-like, nearest scan)",
+                         **table_4_1_row(strat, n, pairs), "runs": runs})  # fmt: skip
     return rows
 
 
