@@ -99,11 +99,10 @@ void bind_bubble(pybind11::module_& m) {
         .def("to_points",
              [](const Bubble& b) {
                  std::vector<int> cells;
-                 pyb::dict out;
-                 out["points"] = b.to_points(&cells);
-                 out["cells"] =
-                     pyb::array_t<int>(static_cast<pyb::ssize_t>(cells.size()), cells.data());
-                 return out;
+                 pyb::object points = pyb::cast(b.to_points(&cells));
+                 return named({{"points", points},
+                               {"cells", pyb::array_t<int>(static_cast<pyb::ssize_t>(cells.size()),
+                                                           cells.data())}});
              })
         .def("rotated", &Bubble::rotated, pyb::arg("dalpha"))
         .def("resampled", &Bubble::resampled, pyb::arg("grid"))

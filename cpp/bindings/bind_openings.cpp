@@ -59,10 +59,7 @@ void bind_openings(pybind11::module_& m) {
                               reinterpret_cast<std::uint8_t*>(mask.mutable_data()),
                               profile.mutable_data());
             }
-            pyb::dict out;
-            out["mask"] = mask;
-            out["profile"] = profile;
-            return out;
+            return named({{"mask", mask}, {"profile", profile}});
         },
         pyb::arg("ranges"), pyb::arg("tilt"), pyb::arg("cos_tilt"), pyb::arg("sin_tilt"),
         pyb::arg("test"));
@@ -152,20 +149,19 @@ void bind_openings(pybind11::module_& m) {
                 dp(i) = g.depth;
                 ir(i) = g.in_reach;
             }
-            pyb::dict out_gaps;
-            out_gaps["flanks"] = flanks;
-            out_gaps["run"] = run;
-            out_gaps["left"] = left;
-            out_gaps["right"] = right;
-            out_gaps["width"] = width;
-            out_gaps["normal"] = normal;
-            out_gaps["middle"] = middle;
-            out_gaps["height"] = height;
-            out_gaps["targets"] = targets;
-            out_gaps["target_normal"] = target_normal;
-            out_gaps["depth"] = depth;
-            out_gaps["in_reach"] = in_reach;
-            out_gaps["wall"] = wall;
+            pyb::dict out_gaps = named({{"flanks", flanks},
+                                        {"run", run},
+                                        {"left", left},
+                                        {"right", right},
+                                        {"width", width},
+                                        {"normal", normal},
+                                        {"middle", middle},
+                                        {"height", height},
+                                        {"targets", targets},
+                                        {"target_normal", target_normal},
+                                        {"depth", depth},
+                                        {"in_reach", in_reach},
+                                        {"wall", wall}});
             const auto e_ = static_cast<pyb::ssize_t>(edges.size());
             pyb::array_t<double> e_left({e_, two}), e_right({e_, two}), e_middle({e_, two}),
                 e_normal({e_, two});
@@ -189,18 +185,14 @@ void bind_openings(pybind11::module_& m) {
                 ep(i) = e.pan;
                 ed(i) = e.dist;
             }
-            pyb::dict out_edges;
-            out_edges["left"] = e_left;
-            out_edges["right"] = e_right;
-            out_edges["width"] = e_width;
-            out_edges["middle"] = e_middle;
-            out_edges["normal"] = e_normal;
-            out_edges["pan"] = e_pan;
-            out_edges["dist"] = e_dist;
-            pyb::dict out;
-            out["gaps"] = out_gaps;
-            out["edges"] = out_edges;
-            return out;
+            return named({{"gaps", out_gaps},
+                          {"edges", named({{"left", e_left},
+                                           {"right", e_right},
+                                           {"width", e_width},
+                                           {"middle", e_middle},
+                                           {"normal", e_normal},
+                                           {"pan", e_pan},
+                                           {"dist", e_dist}})}});
         },
         pyb::arg("dh"), pyb::arg("px"), pyb::arg("py"), pyb::arg("pans"), pyb::arg("cp"),
         pyb::arg("sp"), pyb::arg("rise"), pyb::arg("fall"), pyb::arg("edge"), pyb::arg("search"));

@@ -25,10 +25,8 @@ void bind_raycast(pybind11::module_& m) {
                     pyb::gil_scoped_release release;
                     ranges = self.cast(origins, directions, max_range, &ids, n_threads);
                 }
-                pyb::dict out;
-                out["ranges"] = std::move(ranges);
-                out["ids"] = std::move(ids);
-                return out;
+                return named(
+                    {{"ranges", pyb::cast(std::move(ranges))}, {"ids", pyb::cast(std::move(ids))}});
             },
             pyb::arg("origins"), pyb::arg("directions"), pyb::arg("max_range"),
             pyb::arg("n_threads") = 1)

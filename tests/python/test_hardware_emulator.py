@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _waits import wait_for
 from bubble_explore.hardware import device_server as ds
 from bubble_explore.hardware import emulated_world as ew
 from bubble_explore.hardware import emulator as em
@@ -19,22 +20,6 @@ from bubble_explore.hardware import mmw
 # The shared folder sits beside the repository: ../shared from its root.
 SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 CAPTURE = SHARED / "reference" / "vectors" / "urg04lx_gd_0044_0725_01.bin"
-
-
-def wait_for(pred, timeout=3.0, step=0.02):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
-@pytest.fixture
-def robot():
-    e = em.RobotEmulator(ew.room(), pose=(-2.0, 0.5, 0.3)).start()
-    yield e
-    e.close()
 
 
 def scip(sock, cmd: bytes, timeout=2.0) -> bytes:

@@ -7,10 +7,10 @@ from types import SimpleNamespace as NS
 
 import numpy as np
 import pytest
+from bubble_explore.explorer.backends.observed import SensedAt
 from bubble_explore.hardware.frames import (
     Attitude,
     MapOdom,
-    SensedAt,
     imu_attitude,
     inverse,
     map_to_odom,

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 import pytest
+from _waits import wait_for
 from bubble_explore.explorer.backends import turnscan
 from bubble_explore.hardware import device_server as ds
 from bubble_explore.hardware import emulated_world as ew
@@ -30,22 +31,6 @@ from bubble_explore.hardware import jaguar as jg
 from bubble_explore.hardware import jaguar_client as jcl
 
 POISON = bytes.fromhex("5e02010006ff")  # a header claiming 255 data bytes, nothing after it
-
-
-def wait_for(pred, timeout=5.0, step=0.005):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
-
-
-@pytest.fixture
-def robot():
-    e = em.RobotEmulator(ew.room(), pose=(-2.0, 0.5, 0.3)).start()
-    yield e
-    e.close()
 
 
 def drive_packet(v, params):

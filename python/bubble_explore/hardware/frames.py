@@ -11,12 +11,11 @@ places too (odometry moving it on, as REP-105 has it). Three frames: the team's 
 map, in which ``start_pose`` is the robot's start), the robot's map frame (the team's frame moved
 to the start pose: map == odom until the first correction when odometry starts there) and odom.
 
-:class:`SensedAt` tells which odometry an estimate belongs to: the pose each bubble is taken
-from (the base stands still while it senses; a turn-and-scan bubble's pan 0 is the heading it
-starts at). It also attaches the base's attitude there to the observation, ``attitude`` = (roll,
-pitch) from an IMU (:class:`Attitude`, REP-103 angles: the levelling ``Ry(pitch) Rx(roll)`` of
-``terrain.slope_map``), for levelling the bubble and the slope update (3.3.3); the explorer's
-default components do not read it yet (they take the base as level).
+:class:`~bubble_explore.explorer.backends.observed.SensedAt` tells which odometry an estimate
+belongs to (the pose each bubble is taken from) and attaches the base's attitude there to the
+observation: (roll, pitch) from an IMU (:class:`Attitude`, REP-103 angles: the levelling
+``Ry(pitch) Rx(roll)`` of ``terrain.slope_map``), for levelling the bubble and the slope update
+(3.3.3).
 """
 
 from __future__ import annotations
@@ -170,53 +169,3 @@ class MapOdom:
     def in_team(self, odom) -> tuple:
         """The same pose in the team's frame (what teammates hear)."""
         return compose(self.start, self.in_map(odom))
-
-
-class SensedAt:
-    """Wraps an explorer backend for :class:`MapOdom` ``frames``: before every ``sense()`` it
-    records the odometry pose (``odom()``: (x, y, yaw, ...) or None) the bubble is taken from,
-    and ``estimated()`` then pairs it with the explorer's estimate ``estimate()`` (its pose in
-    the team's frame): call it once the explorer has folded the bubble in (``run``'s
-    ``progress``); the first bubble (the start's, or a resumed run's) is paired at once, the
-    explorer's pose being known before it. The observation carries ``attitude``: the (roll,
-    pitch) ``attitude()`` gives when the bubble is taken, None without an IMU. Everything else
-    is the backend's."""
-
-    def __init__(
-        self,
-        backend,
-        odom: Callable[[], tuple | None],
-        frames: MapOdom,
-        estimate: Callable[[], tuple],
-        attitude: Callable[[], tuple | None] = lambda: None,
-    ):
-        self.backend, self.odom, self.frames = backend, odom, frames
-        self.estimate, self.attitude = estimate, attitude
-        self.sensed = 0
-
-    def sense(self):
-        p, att = self.odom(), self.attitude()
-        self.frames.sensed(None if p is None else tuple(p[:3]))
-        obs = self.backend.sense()
-        obs.attitude = None if att is None else tuple(float(v) for v in att)
-        self.sensed += 1
-        if self.sensed == 1:
-            self.estimated()
-        return obs
-
-    def estimated(self) -> bool:
-        """Pairs the explorer's current estimate with the last bubble's odometry (see
-        :meth:`MapOdom.estimated`)."""
-        return self.frames.estimated(self.estimate())
-
-    def drive(self, dalpha: float, distance: float):
-        return self.backend.drive(dalpha, distance)
-
-    def reseed(self, seed: int, move: int, phase: int) -> None:
-        self.backend.reseed(seed, move, phase)
-
-    def get_state(self) -> dict:
-        return self.backend.get_state()
-
-    def set_state(self, state: dict) -> None:
-        self.backend.set_state(state)
