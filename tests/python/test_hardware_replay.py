@@ -212,3 +212,7 @@ def test_scan_poses_from_the_sensed_records():
     rec.truth = rows[35:]  # began after the first bubble: not in the recording
     with pytest.raises(ValueError, match="bubble 0: the base was not at rest"):
         scan_poses(rec)
+    rec.truth = rows
+    rec.sensed = rec.sensed[1:]  # the first bubble's record lost: no pairing shifted by one
+    with pytest.raises(ValueError, match="record of bubble 0 is missing"):
+        scan_poses(rec)

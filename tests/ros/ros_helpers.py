@@ -99,6 +99,21 @@ def wait_for(pred, timeout=5.0, step=0.02):
     return bool(pred())
 
 
+def connected_topics(node: str) -> set:
+    """The topics ``node`` receives over an established connection (its XML-RPC getBusInfo,
+    inbound links). The master lists a subscription as soon as it is registered, before the
+    publishers have connected to it: a message published in between is not delivered."""
+    import xmlrpc.client
+
+    import rosgraph
+
+    uri = rosgraph.Master("/pytest_bus").lookupNode(node)
+    code, _, info = xmlrpc.client.ServerProxy(uri).getBusInfo("/pytest_bus")
+    if code != 1:
+        return set()
+    return {c[4] for c in info if c[2] == "i" and c[5]}
+
+
 class Topic:
     """Keeps the latest message (and a count) of a topic."""
 

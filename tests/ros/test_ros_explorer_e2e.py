@@ -10,8 +10,9 @@ edge of their threshold), so a run with exactly executed moves takes other turns
 moves (bench/ros_office.py measures both). Each move's target and the robot's true pose are checked
 separately: the closed loop lands within a few millimetres and milliradians of its goal and the
 poses the map is built on (odometry corrected by bubble alignment, config/explore.yaml's
-pose_correction: align) stay within centimetres of the truth. The run is recorded with rosbag
-and replayed offline (``bubble-explore replay``) to the same decisions.
+pose_correction: align) stay within centimetres of the truth (5 cm plus 0.1 % of the path). The
+run is recorded with rosbag and replayed offline (``bubble-explore replay``) to the same
+decisions.
 
 The plain pure-Python run (moves executed exactly, ``bubble_explore.explore``; its odometry is
 exact, so it runs without pose correction: the ideal run) is compared in coarse structure: it
@@ -23,18 +24,12 @@ import json
 import math
 
 import numpy as np
-import pytest
-from ros_helpers import Topic, start_sim, wait_for
+from ros_helpers import Topic, connected_topics, start_sim, wait_for
 
 # The emulated base is faster than the Jaguar (1 m/s, 0.4 rad/s) to keep the mission short.
 FAST = ("max_linear:=4.0", "max_angular:=12.0", "linear_decel:=15.0", "angular_decel:=80.0")
 
 
-@pytest.mark.xfail(
-    reason="known defect (issue 15): with pose_correction: align the ROS office mission and its "
-    "pure-Python reference (follow) part at the first decision; the cause is not yet found",
-    strict=False,
-)
 def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs, tmp_path):
     from bubble_explore.config import ExploreConfig
     from bubble_explore.explorer.backends.recorded import follow, replay
@@ -55,15 +50,21 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
         speed=FAST,
     )
 
-    # Start once the bag records the truth and the explorer's records (the first bubble too).
+    # Start once the bag records the truth and the explorer's records (the first bubble too):
+    # once the recorder is connected to their publishers, not only subscribed at the master.
+    wanted = {
+        f"/robot_0/{t}"
+        for t in ("ground_truth", "explorer/sensed", "explorer/decision", "explorer/bubble")
+    }
+
     import rosgraph
 
     master = rosgraph.Master("/pytest_e2e")
-    wanted = {f"/robot_0/{t}" for t in ("ground_truth", "explorer/sensed", "explorer/decision")}
 
     def recording():
-        subs = {t for t, nodes in master.getSystemState()[1] if "/record" in nodes}
-        return wanted <= subs
+        subs = master.getSystemState()[1]
+        names = {n for _, nodes in subs for n in nodes if n.endswith("/record")}
+        return any(wanted <= connected_topics(n) for n in names)
 
     def state_is(*names):
         return state.msg is not None and json.loads(state.msg.data)["state"] in names
@@ -108,9 +109,14 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
         if d["ok"]:
             along = (b[0] - a[0]) * math.cos(b[2]) + (b[1] - a[1]) * math.sin(b[2])
             assert abs(along - d["distance"]) < 0.05, (d, along)
-    # The corrected poses (what the map is built on) against the truth at every place.
+    # The corrected poses (what the map is built on) against the truth at every place: chained
+    # corrections drift as a random walk, within 5 cm plus 0.1 % of the path driven so far
+    # (bench/results/drift.md: 0.04 % in the office; odometry alone drifts about 4.6 %).
     est = np.array([e["pose"][:2] for e in saved["explorer"]["log"]])
-    assert np.hypot(*(est - np.array(truth)[: len(est), :2]).T).max() < 0.1
+    true = np.array(truth)[: len(est), :2]
+    driven = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(true, axis=0).T))])
+    err = np.hypot(*(est - true).T)
+    assert np.all(err < 0.05 + 1e-3 * driven), np.round(np.c_[err, driven][err.argmax()], 3)
 
     # The rosbag recording replays offline to the same decisions (bubble-explore replay).
     res = replay(rec)

@@ -127,7 +127,8 @@ def scan_poses(rec: Recording, window: float = 0.08) -> list:
     (within ``window`` s of the stamp), and the first scan is the rest before, a half turn away;
     the start pose stands in for the first when the recording began after it. Recordings without
     ``sensed`` pair the rest at each move's ``stamp`` (the first scan) with the next one.
-    ValueError when the bag has no ground truth or a bubble no such rests."""
+    ValueError when the bag has no ground truth, misses a bubble's ``sensed`` record, or a bubble
+    has no such rests."""
     if not rec.truth:
         raise ValueError(
             f"bag: no {rec.namespace}/ground_truth (an emulator run, sim.launch record:=true)"
@@ -154,6 +155,12 @@ def scan_poses(rec: Recording, window: float = 0.08) -> list:
     if rec.sensed:
         for k, e in enumerate(rec.sensed[: len(rec.decisions) + 1]):
             what = f"bubble {k}"
+            if int(e.get("bubble", k)) != k:
+                raise ValueError(
+                    f"{rec.namespace}/explorer/sensed: the record of {what} is missing (the "
+                    f"first recorded is bubble {int(rec.sensed[0].get('bubble', 0))}): the "
+                    "recording began after the mission started or lost a message"
+                )
             j = at(e["stamp"], what)
             if j == 0 and k > 0:
                 raise ValueError(f"{what}: no rest before its second scan (the recording ends)")
