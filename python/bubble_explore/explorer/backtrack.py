@@ -93,6 +93,10 @@ class Backtrack:
         self.blocked: dict | None = None
         self.tries: dict = {}
         self.reopened = 0
+        # back onto the current place first when its way on is blocked (:meth:`recentre`); off
+        # for the single robot (its detours' new places find ground of their own: rooms:2 of
+        # the tuning set 0.92 -> 0.80 of the reachable ground with it), on for team robots
+        self.recentring = False
 
     # what it reads of the explorer
     @property
@@ -156,6 +160,9 @@ class Backtrack:
             d = self.map.place(nxt).c - self.pose[:2]
             bearing, dist = float(math.atan2(d[1], d[0])), float(np.hypot(*d))
             if ex.detour_tries > 0 and not self.clear_to(bearing, dist):
+                back = self.recentre(i, goal)
+                if back is not None:
+                    return back
                 # the bubble shows the straight line blocked: detour before bumping into it
                 self.blocked = {"target": int(nxt), "goal": int(goal), "from": int(i),
                                  "detour": True}  # fmt: skip
@@ -164,6 +171,33 @@ class Backtrack:
                     return act
                 continue
             return Action("backtrack", i, bearing, dist, target=int(nxt), goal=int(goal))
+
+    def recentre(self, i: int, goal: int) -> Action | None:
+        """The move back onto the current node's place when the robot stands off it (a move
+        stopped short of it, e.g. on a door's frame, yet within the reach that makes it that
+        node) and the straight line on is blocked: the way on is planned from the place (it
+        was reached from there), not from a spot beside a wall. Straight when the bubble shows
+        the way free, else a detour toward the place (:meth:`detour`, ``detour_tries`` times);
+        once on it (or out of tries) not again until the next explore move (the explorer's
+        ``_recenter``). None when the robot is on the place or no way toward it is free."""
+        c = self.map.place(i).c - self.pose[:2]
+        off = float(np.hypot(*c))
+        if not self.recentring or off <= 0.5 or self.explorer._recenter == i:
+            return None
+        b = float(math.atan2(c[1], c[0]))
+        key = f"{i}-{i}"
+        if self.clear_to(b, off):
+            self.explorer._recenter = i
+            self.tries.pop(key, None)
+            return Action("backtrack", i, b, off, target=int(i), goal=int(goal))
+        self.tries[key] = self.tries.get(key, 0) + 1
+        heading, length = self.detour(b, off)
+        if heading is None or self.tries[key] > self.config.explorer.detour_tries:
+            self.explorer._recenter = i
+            self.tries.pop(key, None)
+            return None
+        return Action("backtrack", i, heading, length, target=int(i), goal=int(goal),
+                      detour=True)  # fmt: skip
 
     def goal(self) -> int | None:
         i = self.current

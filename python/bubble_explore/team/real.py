@@ -415,9 +415,15 @@ def explore(
     # robot 0 has the single robot's seed: a team of one is the single run, move for move
     seeds = [int(seed) + 7919 * i for i in range(robots)]
 
+    # our team rules (the coverage strategy on the ground itself, a teammate to wait for):
+    # back onto a place before a blocked way on (``Backtrack.recentre``); the thesis' strategy
+    # and a team of one keep the single robot's explorer as it is
+    team_rules = strategy == "coverage" and not disks and robots > 1
+
     def factory(i, s, _sd):
         bot = ExplorerRobot(i, w, s, config, seeds[i], scan_time=scan_time)
         bot.divide = not disks  # with the coverage disks the strategy divides the work
+        bot.ex.backtrack.recentring = team_rules
         return bot
 
     if strategy == "coverage" and not disks:
