@@ -99,19 +99,33 @@ def wait_for(pred, timeout=5.0, step=0.02):
     return bool(pred())
 
 
-def connected_topics(node: str) -> set:
-    """The topics ``node`` receives over an established connection (its XML-RPC getBusInfo,
-    inbound links). The master lists a subscription as soon as it is registered, before the
-    publishers have connected to it: a message published in between is not delivered."""
+def delivering(topics, to: str) -> bool:
+    """Whether every topic of ``topics`` has a publisher that holds an established connection to
+    the subscriber ``to`` (a node name ending): asked of the publishers (XML-RPC getBusInfo,
+    outbound links), which list a subscriber once its connection header is exchanged. The
+    master lists a subscription as soon as it is registered, and a subscriber lists a link as
+    soon as it starts connecting: a message published before the handshake is not delivered."""
     import xmlrpc.client
 
     import rosgraph
 
-    uri = rosgraph.Master("/pytest_bus").lookupNode(node)
-    code, _, info = xmlrpc.client.ServerProxy(uri).getBusInfo("/pytest_bus")
-    if code != 1:
-        return set()
-    return {c[4] for c in info if c[2] == "i" and c[5]}
+    master = rosgraph.Master("/pytest_bus")
+    pubs = dict(master.getSystemState()[0])
+    for topic in topics:
+        ok = False
+        for node in pubs.get(topic, []):
+            try:
+                code, _, info = xmlrpc.client.ServerProxy(master.lookupNode(node)).getBusInfo(
+                    "/pytest_bus"
+                )
+            except (OSError, rosgraph.MasterError):
+                continue  # the node is going away
+            ok |= code == 1 and any(
+                c[2] == "o" and c[4] == topic and str(c[1]).endswith(to) for c in info
+            )
+        if not ok:
+            return False
+    return True
 
 
 class Topic:

@@ -24,7 +24,7 @@ import json
 import math
 
 import numpy as np
-from ros_helpers import Topic, connected_topics, start_sim, wait_for
+from ros_helpers import Topic, delivering, start_sim, wait_for
 
 # The emulated base is faster than the Jaguar (1 m/s, 0.4 rad/s) to keep the mission short.
 FAST = ("max_linear:=4.0", "max_angular:=12.0", "linear_decel:=15.0", "angular_decel:=80.0")
@@ -51,20 +51,14 @@ def test_office_mission_through_ros_matches_pure_python(roscore, rosnode, procs,
     )
 
     # Start once the bag records the truth and the explorer's records (the first bubble too):
-    # once the recorder is connected to their publishers, not only subscribed at the master.
-    wanted = {
+    # once their publishers are connected to the recorder, not only subscribed at the master.
+    wanted = [
         f"/robot_0/{t}"
         for t in ("ground_truth", "explorer/sensed", "explorer/decision", "explorer/bubble")
-    }
-
-    import rosgraph
-
-    master = rosgraph.Master("/pytest_e2e")
+    ]
 
     def recording():
-        subs = master.getSystemState()[1]
-        names = {n for _, nodes in subs for n in nodes if n.endswith("/record")}
-        return any(wanted <= connected_topics(n) for n in names)
+        return delivering(wanted, to="/record")
 
     def state_is(*names):
         return state.msg is not None and json.loads(state.msg.data)["state"] in names

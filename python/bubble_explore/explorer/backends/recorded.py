@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bubble_explore.explorer.backends.sim import SimBackend
-from bubble_explore.explorer.backends.turnscan import observation_from_scans
+from bubble_explore.explorer.backends.turnscan import bubble_turn, observation_from_scans
 from bubble_explore.explorer.components import corrector_for, default_directions
 from bubble_explore.explorer.core import Explorer
 from bubble_explore.explorer.interfaces import Motion, Observation
@@ -213,6 +213,7 @@ def follow(
             p1, p2 = scans[self.k]
             s1, s2 = (ros_scan(self.sensor.measure_mm(self.world, p)) for p in (p1, p2))
             turn = turns.get(self.k, wrap_angle(p2[2] - p1[2]))  # as the robot's odometry had it
+            turn = bubble_turn(s1, s2, turn)  # as the robot's laser measured it
             return observation_from_scans(s1, s2, turn, 1024, self.max_range, self.h)
 
     backend = FollowBackend(world, start, config, seed, hokuyo=True)

@@ -33,7 +33,11 @@ from typing import Callable
 import numpy as np
 
 from bubble_explore.explorer.interfaces import Motion, Observation
-from bubble_explore.hardware.motion import Scan, omnidirectional_from_scans
+from bubble_explore.hardware.motion import (
+    Scan,
+    half_turn_from_overlap,
+    omnidirectional_from_scans,
+)
 from bubble_explore.se2 import wrap_angle
 
 __all__ = [
@@ -41,8 +45,19 @@ __all__ = [
     "Stopped",
     "TurnScanBackend",
     "backend_from_clients",
+    "bubble_turn",
     "observation_from_scans",
 ]
+
+
+def bubble_turn(first, second, turn: float) -> float:
+    """The half turn a bubble is built with: the laser's own measure of it
+    (:func:`~bubble_explore.hardware.motion.half_turn_from_overlap` on two :class:`Scan` s of
+    one geometry, within 12 degrees of odometry's ``turn``), else odometry's ``turn``."""
+    est = half_turn_from_overlap(
+        first.ranges, second.ranges, first.angle_min, first.increment, turn % (2.0 * math.pi)
+    )
+    return turn if est is None else wrap_angle(turn + wrap_angle(est - turn % (2.0 * math.pi)))
 
 
 def observation_from_scans(
@@ -132,6 +147,7 @@ class TurnScanBackend:
         self.stopped = threading.Event()
         self.last_scan: Scan | None = None
         self.last_turn: float | None = None
+        self.last_scan_turn: float | None = None
         self._ref_heading: float | None = None
         self._waited = 0.0
         self.odom_timeout = float(odom_timeout)
@@ -311,8 +327,12 @@ class TurnScanBackend:
         s2 = self._next_scan()
         # No turn back: the next move turns from here to its heading (measured from th1).
         self.last_turn = wrap_angle(th2 - th1)  # the half turn as odometry measured it
+        self.last_scan_turn = bubble_turn(s1, s2, self.last_turn)  # as the laser measured it
+        # Odometry's error over the half turn (the tracks' slip), measured by the laser: pan 0
+        # lies at th1 plus that error in the odometry frame now.
+        self._ref_heading = wrap_angle(th1 + self.last_turn - self.last_scan_turn)
         return observation_from_scans(
-            s1, s2, self.last_turn, self.n_pan, self.max_range, self.sensor_height
+            s1, s2, self.last_scan_turn, self.n_pan, self.max_range, self.sensor_height
         )
 
     def drive(self, dalpha: float, distance: float):
