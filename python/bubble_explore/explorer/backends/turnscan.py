@@ -76,7 +76,9 @@ def observation_from_scans(
         first.ranges, second.ranges, first.angle_min, first.increment,
         turn % (2.0 * math.pi), n_pan,
     )  # fmt: skip
-    ranges = omni[None, :]
+    # in the precision the bubble is published in (sensor_msgs/Image 32FC1), so a recording of
+    # it replays the same decisions (the rear scan's samples between beams are not float32)
+    ranges = omni.astype(np.float32).astype(np.float64)[None, :]
     grid = BubbleGrid(n_pan, 0.0, 0.0, 1)
     pans = np.arange(n_pan) * (2.0 * math.pi / n_pan)
     return Observation(
