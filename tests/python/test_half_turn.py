@@ -4,16 +4,12 @@ bubble built with it, featureless views refused, and the backend on the emulator
 encoders (the next move measured from the laser's turn, not odometry's)."""
 
 import math
-import time
 
 import numpy as np
 import pytest
 from bubble_explore import sim
 from bubble_explore.hardware import emulated_world as ew
-from bubble_explore.hardware import emulator as em
-from bubble_explore.hardware import hokuyo as hk
 from bubble_explore.hardware import jaguar as jg
-from bubble_explore.hardware import jaguar_client as jcl
 from bubble_explore.hardware import motion
 
 INC = 2 * math.pi / 1024
@@ -71,31 +67,18 @@ def test_no_turn_from_a_featureless_view():
         motion.half_turn_from_overlap(flat, flat, AMIN, 0.0)
 
 
-def test_the_backend_refers_the_next_move_to_the_lasers_turn():
+def test_the_backend_refers_the_next_move_to_the_lasers_turn(turnscan_rig):
     import dataclasses
-
-    from bubble_explore.explorer.backends import turnscan
 
     params = jg.JaguarParams(max_linear=2.0, max_angular=4.0)
     # the host's track width 5 % wider than the tracks' effective one (skid steering): odometry
     # under-measures every turn, the half turn by about 9 degrees
     host = dataclasses.replace(params, track=params.track * 1.05)
-    e = em.RobotEmulator(ew.make_world("office"), params=params).start()
-    jc = jcl.JaguarClient("127.0.0.1", e.jaguar.port, host)
-    hc = hk.HokuyoClient("127.0.0.1", e.hokuyo.port)
-    backend = turnscan.backend_from_clients(jc, hc, sensor_height=0.4)
-    jc.start()
-    hc.start()
-    try:
-        time.sleep(0.3)
-        a0 = e.robot.truth()[2]  # standing still: the heading the bubble refers to
-        backend.sense()
-        turned = e.robot.truth()[2] - a0
-        odom_now = backend._pose()[2]
-    finally:
-        jc.close()
-        hc.close()
-        e.close()
+    e, backend = turnscan_rig(ew.make_world("office"), params, host)
+    a0 = e.robot.truth()[2]  # standing still: the heading the bubble refers to
+    backend.sense()
+    turned = e.robot.truth()[2] - a0
+    odom_now = backend._pose()[2]
     assert abs(deg(backend.last_turn - turned)) > 3.0  # odometry's half turn is off
     assert abs(deg(backend.last_scan_turn - turned)) < 0.1  # the laser's is not
     # pan 0 in the odometry frame now: where the next move's rotation is measured from

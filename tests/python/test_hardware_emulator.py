@@ -225,27 +225,14 @@ def test_office_emulator_serves_the_simulators_hokuyo():
         e.close()
 
 
-def test_turn_scan_backend_drives_and_senses_on_the_emulators():
-    from bubble_explore.explorer.backends import turnscan
-
+def test_turn_scan_backend_drives_and_senses_on_the_emulators(turnscan_rig):
     params = jg.JaguarParams(max_linear=2.0, max_angular=4.0)
-    e = em.RobotEmulator(ew.make_world("office"), params=params).start()
-    jc = jcl.JaguarClient("127.0.0.1", e.jaguar.port, params)
-    hc = hk.HokuyoClient("127.0.0.1", e.hokuyo.port)
-    backend = turnscan.backend_from_clients(jc, hc, sensor_height=0.4)
-    jc.start()
-    hc.start()
-    try:
-        time.sleep(0.3)
-        x0, y0, a0 = e.robot.truth()  # standing still: the heading the bubble refers to
-        obs = backend.sense()
-        assert obs.ranges.shape == (1, 1024)
-        m = backend.drive(0.3, 1.5)
-        x1, y1, a1 = e.robot.truth()
-    finally:
-        jc.close()
-        hc.close()
-        e.close()
+    e, backend = turnscan_rig(ew.make_world("office"), params)
+    x0, y0, a0 = e.robot.truth()  # standing still: the heading the bubble refers to
+    obs = backend.sense()
+    assert obs.ranges.shape == (1, 1024)
+    m = backend.drive(0.3, 1.5)
+    x1, y1, a1 = e.robot.truth()
     assert m.ok
     assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(1.5, abs=0.05)
     assert m.odometry[1] == pytest.approx(math.hypot(x1 - x0, y1 - y0), abs=0.01)
