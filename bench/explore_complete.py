@@ -6,10 +6,11 @@ of its world file, planetary seeds 0-1 and generated worlds.
 
 ``--set tuning`` (default) uses generated worlds of the TUNING seeds only (sim.generate
 .TUNING_SEEDS); ``--set reported`` the reported seeds and planetary seeds 0-4 (the issue's
-targets). ``max_moves`` is capped (``--max-moves``, default 150) to keep a run cheap; a run that
-hits the cap is marked ``capped``.
+targets); ``--set terrain`` the rough and rough_dem worlds of the TUNING seeds and planetary
+seeds 5-9 (for tuning on rough ground). ``max_moves`` is capped (``--max-moves``, default 150)
+to keep a run cheap; a run that hits the cap is marked ``capped``.
 
-``python -m bench.explore_complete [OUT_DIR] [--set tuning|reported] [--strategy S ...]
+``python -m bench.explore_complete [OUT_DIR] [--set tuning|reported|terrain] [--strategy S ...]
 [--only NAME ...] [--max-moves N] [--tag TAG]``; ``--summarize RESULT.json ...`` prints each
 result's median and worst coverage per group (office, planetary, generated).
 Writes ``explore_complete[_TAG].json`` and ``.md``.
@@ -31,6 +32,10 @@ def worlds(which: str = "tuning"):
     from bubble_explore.sim import generate
 
     out = []
+    if which == "terrain":  # the tuning seeds of the rough kinds and planetary seeds 5-9
+        out += [(f"planetary_{s}", lambda s=s: sim.planetary(seed=s), None) for s in range(5, 10)]
+        gen = [(k, s) for k, s in generate.tuning_set() if k.startswith("rough")]
+        return out + [(f"{k}_{s}", lambda k=k, s=s: generate.generate(k, s), None) for k, s in gen]
     office = sim.load_world("office")
     out += [(f"office_s{k}", lambda: sim.load_world("office"), [s])
             for k, s in enumerate(office.starts)]  # fmt: skip

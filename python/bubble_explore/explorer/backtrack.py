@@ -236,6 +236,14 @@ class Backtrack:
         fr = free_range(obs, wrap_angle(bearing - self.pose[2]), self.config)
         return fr >= dist - 0.5 * self.map.tau_p
 
+    def bumped_ahead(self, bearing: float, dist: float) -> bool:
+        """Whether the current bubble holds a failed move's stop (complete strategy, the
+        explorer's ``_apply_bumps``) and shows the straight line along ``bearing`` blocked."""
+        obs = self.last_obs
+        return bool(obs is not None and obs.__dict__.get("_bumped")) and not self.clear_to(
+            bearing, dist
+        )
+
     def retry_blocked(self) -> Action | None:
         """A back-track that was blocked on its way to a node: first a detour (a short move along
         the free direction of this bubble nearest to the target's bearing), then the straight
@@ -259,6 +267,10 @@ class Backtrack:
             self.give_up_edge(b["from"], tgt)
             return None
         heading, length = self.detour(bearing, dist)
+        if heading is None and self.bumped_ahead(bearing, dist):
+            # no way round, and the straight move is where a move failed: not tried again
+            self.give_up_edge(b["from"], tgt)
+            return None
         if heading is None:  # no way round seen: the straight move, it may bump
             b["detour"] = False
             return Action("backtrack", i, bearing, dist, target=int(tgt), goal=b["goal"])

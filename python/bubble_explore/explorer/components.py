@@ -28,14 +28,25 @@ def default_directions(config: ExploreConfig) -> DirectionFinder:
 
 
 def default_slope_fn(config: ExploreConfig):
-    """The bubble's local slope map (2.3, ``terrain.slope_map``): per bubble pan the signed
-    slope ``theta`` (rad) and the distance to its start ``lambda1`` (m)."""
+    """The bubble's local slope map (2.3, ``terrain.slope_map``) levelled by the base's attitude
+    (``obs.attitude``: on a slope the bubble is tilted with the base, and the robot's limit is
+    on the ground's slope, not on its slope relative to the base): per bubble pan the signed
+    slope ``theta`` (rad) and the distance to its start ``lambda1`` (m); and ``steep_at`` (m),
+    per pan the first ground steeper than the robot climbs in any direction
+    (:func:`~bubble_explore.explorer.ground.steep_stops`: across the pan too), and
+    ``steep_xy`` (K, 2), the steep cells near the robot (robot frame)."""
     from bubble_explore import terrain
+    from bubble_explore.explorer.ground import steep_stops
+    from bubble_explore.explorer.openings import obstacle_mask
 
     def slope(obs: Observation) -> dict:
         bubble = obs.bubble if obs.bubble is not None else _as_bubble(obs)
-        sm = terrain.slope_map(bubble, obs.sensor_height)
-        return {"theta": np.asarray(sm.theta), "lambda1": np.asarray(sm.lambda1)}
+        roll, pitch = (0.0, 0.0) if obs.attitude is None else (float(v) for v in obs.attitude)
+        sm = terrain.slope_map(bubble, obs.sensor_height, pitch=pitch, roll=roll)
+        ground = np.isfinite(obs.ranges) & ~obstacle_mask(obs, config)
+        at, cells = steep_stops(obs, config, ground)
+        return {"theta": np.asarray(sm.theta), "lambda1": np.asarray(sm.lambda1),
+                "steep_at": at, "steep_xy": cells}  # fmt: skip
 
     return slope
 

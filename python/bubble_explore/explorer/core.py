@@ -13,6 +13,7 @@ import numpy as np
 from bubble_explore.config import ExploreConfig
 from bubble_explore.explorer.backtrack import Backtrack
 from bubble_explore.explorer.complete import SUNFLOWER, CompleteStrategy
+from bubble_explore.explorer.ground import GroundStops, bump_stop
 from bubble_explore.explorer.interfaces import (
     Action,
     DirectionFinder,
@@ -26,8 +27,6 @@ from bubble_explore.explorer.openings import (
     free_range,
     free_ranges,
     obstacle_mask,
-    obstacle_profile,
-    stop_at,
 )
 from bubble_explore.se2 import compose, wrap_angle
 from bubble_explore.topomap import (
@@ -53,7 +52,7 @@ class ClosureRecord:
     true_pose: list | None = None
 
 
-class Explorer(CompleteStrategy):
+class Explorer(CompleteStrategy, GroundStops):
     """Local (3.2.1) + depth-first global exploration (3.2.2) on a :class:`TopoMap`.
 
     ``reach_limit(xy, heading, step) -> metres`` (optional, e.g.
@@ -131,6 +130,12 @@ class Explorer(CompleteStrategy):
         self._walls: dict = {}  # place -> (M, 2, 2) obstacle faces it saw (complete strategy)
         self._walls_memo = None
         self._gain_memo: dict = {}
+        # complete strategy: (where the robot stood, map-frame stop point) of each failed move;
+        # a bubble within tau_p of one stops there (:meth:`_apply_bumps`): no retry into it
+        self._bumps: list = []
+        # steep ground (map frame, (K, 2)) the bubble before the current one saw near the
+        # robot, and the current one's: the ground under the lowest ray is what the one before saw
+        self._steep_prev = self._steep_last = np.zeros((0, 2))
 
     # building places
     def _make_place(self, obs: Observation, descriptor=None) -> int:
@@ -220,37 +225,6 @@ class Explorer(CompleteStrategy):
                 for q in pts
             )
         return i
-
-    def _slope(self, obs: Observation) -> dict:
-        """3.2.1 with the bubble's local slope map (2.3, ``slope_fn(obs)``: per bubble pan the
-        slope ``theta``, rad, and the distance to its start ``lambda1``, m): along a pan whose
-        slope is steeper than the robot climbs (``robot.max_slope_deg``) the bubble's free
-        range ends where the slope starts (:func:`stop_at`), so a move stops ``margin_m``
-        before it and a direction whose slope starts too near is inaccessible (failed without
-        moving). Returns the slope map as the place stores it: ``map.slope_pans`` pans evenly
-        spaced from pan 0, float16, each the nearest bubble pan's; {} without ``slope_fn``."""
-        if self.slope_fn is None:
-            return {}
-        memo = obs.__dict__.get("_slope")
-        if memo is not None:
-            return memo
-        sm = self.slope_fn(obs)
-        theta = np.asarray(sm["theta"], dtype=np.float64)
-        lam = np.asarray(sm["lambda1"], dtype=np.float64)
-        lim = math.radians(self.config.robot.max_slope_deg)
-        with np.errstate(invalid="ignore"):
-            steep = np.isfinite(lam) & (np.abs(theta) > lim)
-        # a slope that is the face of an obstacle (a wall, a rock: it starts within 1 m of
-        # the nearest obstacle return) is the obstacle mask's; terrain is what starts before
-        steep &= lam < obstacle_profile(obs, self.config) - 1.0
-        stop_at(obs, self.config, np.where(steep, np.maximum(lam, 0.0), np.inf))
-        n = self.config.map.slope_pans
-        want = np.arange(n) * (2 * np.pi / n)
-        diff = np.abs((obs.pans[None, :] - want[:, None] + np.pi) % (2 * np.pi) - np.pi)
-        idx = np.argmin(diff, axis=1)
-        memo = {"theta": theta[idx].astype(np.float16), "lambda1": lam[idx].astype(np.float16)}
-        obs.__dict__["_slope"] = memo
-        return memo
 
     def _keep_frontier(self, i: int) -> None:
         """Complete strategy: a direction toward an unseen gap (:meth:`add_seen_targets`) is not
@@ -365,6 +339,7 @@ class Explorer(CompleteStrategy):
             raise RuntimeError("start: the explorer has already started")
         t0 = time.perf_counter()
         self._slope(obs)
+        self._remember_steep(obs)
         i = self._make_place(obs)
         self.update_s.append(time.perf_counter() - t0)  # the first place's directions too
         self.current = i
@@ -490,6 +465,9 @@ class Explorer(CompleteStrategy):
             shortest = max(ex.min_step_m, 1.05 * self.map.tau_p)
             if d >= shortest and self._last_obs is not None and ex.cap_by_free_range:
                 off = float(np.hypot(*(self.pose[:2] - p.c)))
+                if self._last_obs.__dict__.get("_bumped"):  # a move failed near here
+                    pan = wrap_angle(heading - self.pose[2])
+                    d = min(d, free_range(self._last_obs, pan, self.config) - ex.margin_m)
                 if off > 0.2:  # back at the place but not on it: aim at the same target
                     v = p.c + d * np.array([math.cos(heading), math.sin(heading)]) - self.pose[:2]
                     aim = float(math.atan2(v[1], v[0]))
@@ -642,6 +620,11 @@ class Explorer(CompleteStrategy):
             self.corrections[status] = self.corrections.get(status, 0) + 1
         self.pose = np.array(compose(prev_pose, delta))
         estimate = self.pose.copy()  # before the node assigner may re-localize it
+        if not motion.ok and self.config.explorer.strategy == "complete":
+            self._bumps.append((self.pose[:2].copy(), bump_stop(self.pose, self.pose[2],
+                                                                self.config)))  # fmt: skip
+        self._remember_steep(obs)
+        self._apply_bumps(obs)
         src = act.from_node
         if act.via:  # in front of the opening: no place here, the second leg follows
             if not motion.ok:
@@ -729,6 +712,8 @@ class Explorer(CompleteStrategy):
             "recenter": self._recenter,
             "seen_targets": sorted([int(a), int(b)] for a, b in self._seen_targets),
             "walls": {str(k): np.asarray(v).tolist() for k, v in sorted(self._walls.items())},
+            "bumps": [[[float(v) for v in a], [float(v) for v in q]] for a, q in self._bumps],
+            "steep": [self._steep_prev.tolist(), self._steep_last.tolist()],
             "frontier": [
                 [int(a), int(b), [list(q) for q in v]]
                 for (a, b), v in sorted(self._frontier.items())
@@ -766,3 +751,7 @@ class Explorer(CompleteStrategy):
         }
         self._walls_memo = None
         self._gain_memo = {}
+        self._bumps = [(np.asarray(a, dtype=np.float64), np.asarray(q, dtype=np.float64))
+                       for a, q in st.get("bumps", [])]  # fmt: skip
+        self._steep_prev, self._steep_last = (np.asarray(v, dtype=np.float64).reshape(-1, 2)
+                                              for v in st.get("steep", [[], []]))  # fmt: skip

@@ -79,6 +79,7 @@ def run(
         backend.reseed(seed, explorer.moves, 1)
         explorer._last_obs = backend.sense()  # the same bubble as before the interruption
         explorer._slope(explorer._last_obs)  # and the same slope stops
+        explorer._apply_bumps(explorer._last_obs)  # and the failed moves' stops
     else:
         extra["config"] = cfg_doc
         backend.reseed(seed, 0, 1)
