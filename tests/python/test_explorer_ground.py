@@ -64,8 +64,9 @@ def _side_slope(deg, start=3.0):
 
 def test_a_side_slope_steeper_than_the_robot_climbs_stops_the_move_before_it():
     act, ok = _first_move(_side_slope(LIMIT + 7.0))
-    # the slope along the heading is 0: only the ground's full gradient shows it too steep
-    assert act is None or act.distance < 3.0, "the move drives onto the side slope"
+    # the slope along the heading is 0: only the ground's full gradient shows it too steep;
+    # on the line ahead it passes the limit between x = 3.0 and 3.3 m
+    assert act is None or act.distance < 3.3, "the move drives onto the side slope"
     assert ok is not False, "the move failed (too steep)"
 
 

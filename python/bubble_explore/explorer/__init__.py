@@ -30,13 +30,18 @@ place, and resumes from a saved map. Noise is reseeded per move from (seed, move
 run repeats an uninterrupted one bit for bit.
 
 Choices (documented, configurable in :class:`bubble_explore.config.ExplorerConfig`):
-- ``strategy`` ``complete`` (default, beyond the thesis): the next target is the nearest open
-  direction along the topological graph; each bubble's occlusion gaps (a door's frame, a
-  pillar, a corner) and openings become directions kept until the ground beside them is seen;
+- ``strategy`` ``complete`` (beyond the thesis; the default is still ``thesis``): the next
+  target is the nearest open direction along the topological graph; each bubble's occlusion
+  gaps (a door's frame, a pillar, a corner) and openings become directions kept until the
+  ground beside them is seen;
   a direction the thesis' rules prune stays open while its information gain (unseen ground in
   sight of its target, against the places' footprints and the obstacle faces they saw) is at
-  least ``min_gain_m2``; the bubble's slope map (2.3) ends every free range before terrain
-  steeper than ``robot.max_slope_deg``. ``thesis``: the rules below alone.
+  least ``min_gain_m2``; the bubble's slope map (2.3, levelled by the base's attitude) ends
+  every free range before terrain steeper than ``robot.max_slope_deg``, and so do the ground's
+  full gradient (a side slope stops the base too), the steep ground the previous bubble saw
+  next to the base (under this bubble's lowest ray) and the stop point of a move that failed
+  near here, so no direction, back-track or detour is tried again into it (``ground``).
+  ``thesis``: the rules below alone.
 - step: the prespecified ``step_m`` capped by the free range ahead minus ``margin_m``; a
   direction with less than ``min_step_m`` of free range is marked failed without moving.
 - back-tracking ``thesis``: return to the previous node on the depth-first stack, node by node;

@@ -13,7 +13,7 @@ import numpy as np
 from bubble_explore.config import ExploreConfig
 from bubble_explore.explorer.backtrack import Backtrack
 from bubble_explore.explorer.complete import SUNFLOWER, CompleteStrategy
-from bubble_explore.explorer.ground import GroundStops, bump_stop
+from bubble_explore.explorer.ground import GroundStops
 from bubble_explore.explorer.interfaces import (
     Action,
     DirectionFinder,
@@ -621,8 +621,7 @@ class Explorer(CompleteStrategy, GroundStops):
         self.pose = np.array(compose(prev_pose, delta))
         estimate = self.pose.copy()  # before the node assigner may re-localize it
         if not motion.ok and self.config.explorer.strategy == "complete":
-            self._bumps.append((self.pose[:2].copy(), bump_stop(self.pose, self.pose[2],
-                                                                self.config)))  # fmt: skip
+            self._bump(obs)
         self._remember_steep(obs)
         self._apply_bumps(obs)
         src = act.from_node

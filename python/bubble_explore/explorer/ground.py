@@ -20,7 +20,7 @@ import numpy as np
 
 from bubble_explore.config import ExploreConfig
 from bubble_explore.explorer.interfaces import Observation
-from bubble_explore.explorer.openings import obstacle_profile, stop_at
+from bubble_explore.explorer.openings import free_range, obstacle_profile, stop_at
 
 CELL_M = 0.25  # grid cell of the ground fit, m: 3 cells span about a track's length
 REACH_M = 8.0  # the fit's reach from the robot, m (beyond a step's length plus its margin)
@@ -94,13 +94,24 @@ def steep_stops(obs: Observation, config: ExploreConfig, ground: np.ndarray,
     """((n_pan,) horizontal distance along each pan to the first ground (:func:`ground_slope_grid`
     of the returns ``ground``) steeper than ``robot.max_slope_deg``, within a cell of the pan's
     line (the heading drifts), +inf where none is seen within ``reach``; (K, 2) robot-frame
-    centres of the steep cells)."""
+    centres of the steep cells). Not steep: a cell within 2 cells of a cell holding an obstacle
+    return (not ``ground``), and a steep cell with no steep neighbour."""
     from scipy import ndimage
 
     slope, lo = ground_slope_grid(obs, ground, cell, reach)
     with np.errstate(invalid="ignore"):
         steep = slope > math.radians(config.robot.max_slope_deg)
     n = steep.shape[0]
+    # the foot of an obstacle is the obstacle mask's (a return on it counted as ground tilts
+    # the fit), and one steep cell alone is a stray return: a slope spans cells
+    pts = levelled_points(obs)[np.isfinite(obs.ranges) & ~ground]
+    ij = np.floor((pts[:, :2] - lo) / cell).astype(np.int64)
+    ij = ij[np.all((ij >= 0) & (ij < n), axis=1)]
+    near = np.zeros(steep.shape, dtype=bool)
+    near[ij[:, 0], ij[:, 1]] = True
+    steep &= ~ndimage.binary_dilation(near, np.ones((5, 5), dtype=bool))
+    steep &= ndimage.correlate(steep.astype(np.int64), np.ones((3, 3), dtype=np.int64),
+                               mode="constant") >= 2  # fmt: skip
     ci, cj = np.nonzero(steep)
     xy = np.column_stack([(ci + 0.5) * cell + lo, (cj + 0.5) * cell + lo])
     steep = ndimage.binary_dilation(steep, np.ones((3, 3), dtype=bool))
@@ -217,6 +228,15 @@ class GroundStops:
         stops = np.minimum(stops, near)
         if np.isfinite(stops).any():
             stop_at(obs, self.config, stops)
+
+    def _bump(self, obs: Observation) -> None:
+        """A move failed and the robot stands where it stopped (``self.pose``), facing the move:
+        unless the bubble ``obs`` shows what stopped it (an obstacle return in the robot's
+        corridor within 0.3 m of the stop point, :func:`bump_stop`), the stop point is
+        remembered (:meth:`_apply_bumps`)."""
+        q = bump_stop(self.pose, self.pose[2], self.config)
+        if free_range(obs, 0.0, self.config) > float(np.hypot(*(q - self.pose[:2]))) + 0.3:
+            self._bumps.append((self.pose[:2].copy(), q))
 
     def _remember_steep(self, obs: Observation) -> None:
         """The bubble ``obs`` (at ``self.pose``) becomes the last one whose steep ground near
