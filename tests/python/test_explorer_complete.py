@@ -1,9 +1,10 @@
 """The complete strategy ends only when nothing reachable is left unseen: small walled worlds
 whose answer is known (a room behind a door seen at an angle, a dead-end corridor, a loop, an
-alcove behind a pillar), each explored with the shipped defaults (3D laser, slip, pose
-correction) and judged by the reachable ground the true poses saw (``metrics.reachable_ground``
-and the simulator's line of sight); and a direction onto a slope steeper than the robot climbs
-is not taken (the bubble's slope map, thesis 2.3, in the loop of 3.2.1)."""
+alcove behind a pillar, a room reached only through a room seen through its door), each
+explored with the shipped defaults (3D laser, slip, pose correction) and judged by the
+reachable ground the true poses saw (``metrics.reachable_ground`` and the simulator's line of
+sight); and a direction onto a slope steeper than the robot climbs is not taken (the bubble's
+slope map, thesis 2.3, in the loop of 3.2.1)."""
 
 from __future__ import annotations
 
@@ -93,6 +94,22 @@ def alcove_behind_pillar():
     )
 
 
+def room_beyond_a_room_seen_through_its_door():
+    """A 12 m x 2.5 m corridor (start at its west end) north of two 7.5 m deep rooms: the west
+    room opens onto it through a 1.0 m door 5.5 m along, the east room only onto the west room,
+    through a 1.0 m door at the south end of their shared wall. From the corridor the west room
+    is seen through its door (little of it unseen) and the east room's door not at all: the
+    explorer must cross the first door, seen obliquely, to find the second room."""
+    _, _, w = _walled(
+        "door_chain",
+        12.0,
+        10.0,
+        [((0, 7.5), (12.0, 7.5), [(5.5, 1.0)]), ((6.5, 0), (6.5, 7.5), [(1.2, 1.0)])],
+        (1.0, 8.75, 0.0),
+    )
+    return w, box(6.6, 0.1, 11.9, 7.4)
+
+
 def _explore(world, strategy="complete", max_moves=80):
     cfg = ExploreConfig()
     cfg.explorer.max_moves = max_moves
@@ -118,7 +135,14 @@ def _region_seen(world, rg, seen, region, resolution=0.5):
 
 
 @pytest.mark.parametrize(
-    "make", [room_behind_oblique_door, dead_end_corridor, loop, alcove_behind_pillar]
+    "make",
+    [
+        room_behind_oblique_door,
+        dead_end_corridor,
+        loop,
+        alcove_behind_pillar,
+        room_beyond_a_room_seen_through_its_door,
+    ],
 )
 def test_complete_explorer_sees_everything_reachable(make):
     world, region = make()

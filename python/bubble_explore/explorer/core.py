@@ -169,6 +169,11 @@ class Explorer(CompleteStrategy):
                 if tags and tags[n_found] is not None:
                     gaps[len(cands)] = tags[n_found]
                 fr = free_range(obs, pan, cfg, obst) if ex.cap_by_free_range else math.inf
+                if via is not None and ex.strategy == "complete":
+                    # two legs round the door's frame: the first was found clear to the
+                    # door's front, the second is checked from there; the straight line
+                    # (through the frame) says nothing of the move, nor of its target
+                    fr = max(fr, length + ex.margin_m)
                 heading = wrap_angle(self.pose[2] + pan)
                 if self.reach_limit is not None:
                     # the world's edge (a data set's served area) counts as an obstacle
