@@ -85,12 +85,14 @@ class Backtrack:
     """The back-track and detour planner of one :class:`~bubble_explore.explorer.Explorer`.
 
     State: ``blocked`` (a back-track blocked on its way to ``target``: {"target", "goal",
-    "from", "detour"}, or None), ``tries`` ("a-b" edge -> blocked back-tracks so far) and
-    ``reopened`` (times failed driven edges were tried again: the way home cut off)."""
+    "from", "detour"}, or None), ``tries`` ("a-b" edge -> blocked back-tracks so far),
+    ``reopened`` (times failed driven edges were tried again: the way home cut off) and
+    ``kept`` (the complete strategy's goal on its way, or None)."""
 
     def __init__(self, explorer):
         self.explorer = explorer
         self.blocked: dict | None = None
+        self.kept: int | None = None
         self.tries: dict = {}
         self.reopened = 0
 
@@ -145,6 +147,7 @@ class Backtrack:
                     self.map.add_edge(i, goal, traversed=False)
                     path = [i, goal]
                 else:  # unreachable: give that node up
+                    self.kept = None
                     if goal == self.map.mother and i != goal and self.reopen_driven():
                         continue  # home is cut off only by driven edges: try them again
                     if goal in self.stack:
@@ -170,8 +173,14 @@ class Backtrack:
         ex = self.config.explorer
         if self.stack and self.stack[-1] == i:
             self.stack.pop()
+        if ex.strategy == "complete":
+            j = self.kept_goal()
+            if j is not None:
+                return j
         if ex.backtrack == "nearest" or ex.strategy == "complete":
             j = self.nearest_open()
+            if ex.strategy == "complete":
+                self.kept = j
             if j is not None:
                 if j in self.stack:
                     self.stack.remove(j)
@@ -195,6 +204,24 @@ class Backtrack:
             return None
         self.stack = [self.map.mother]
         return self.map.mother
+
+    def kept_goal(self) -> int | None:
+        """The complete strategy keeps the node it back-tracks to until it is reached or has
+        no unexplored direction left: asked again at each node on the way, the nearest open
+        node may be another one back the way the robot came (the robot would shuttle between
+        two nodes to the move limit). None when there is none to keep."""
+        k = self.kept
+        self.kept = None
+        if k is None or k == self.current or k not in self.map.graph:
+            return None
+        self.explorer._prune(k)
+        if not self.map.place(k).unexplored():
+            return None
+        self.kept = k
+        if k in self.stack:
+            self.stack.remove(k)
+        self.stack.append(k)
+        return k
 
     def nearest_open(self) -> int | None:
         """The node with an unexplored direction nearest to the current one along known,

@@ -126,8 +126,9 @@ class CompleteStrategy:
         (:meth:`_shadows`) whose gap is not yet seen (its middle outside ``seen``, when given)
         becomes an unexplored direction of ``p``, along the far side of the edge (turned off
         the occluder's edge by the angle half the robot's width plus ``opening_clearance_m``
-        subtends at its range) to 1 m past the occluder (at most 0.8 m short of the far ground
-        and ``step_m``; capped by the free range of ``obs``, the place's bubble, when given),
+        subtends at its range) to 1 m past the occluder, or 1.05 tau_p when that is farther (at
+        most 0.8 m short of the far ground and ``step_m``; capped by the free range of ``obs``,
+        the place's bubble, when given),
         kept against pruning until the gap is seen (:meth:`_keep_frontier`); once per edge and
         none within 1.5 m of a gap that has one. Returns how many were added."""
         from shapely import contains_xy
@@ -160,7 +161,10 @@ class CompleteStrategy:
             # clears the edge by ``clear`` along the bearing turned that far into the far side
             ang = float(wrap_angle(ang + side * math.asin(min(1.0, clear / max(d_near, 1e-9)))))
             pan = float(wrap_angle(ang - p.pose[2]))
-            length = min(d_near + 1.0, d_far - 0.8, ex.step_m)
+            # at least the shortest move that makes a new place (a door beside the robot:
+            # 1 m past its jamb is not yet out of this place's reach) where the far ground
+            # leaves room for it
+            length = min(max(d_near + 1.0, shortest), d_far - 0.8, ex.step_m)
             fr = length + ex.margin_m
             if obs is not None:
                 fr = min(fr, free_range(obs, pan, self.config))

@@ -316,10 +316,18 @@ class Explorer(CompleteStrategy):
         for o in opens:
             if o.passable and o.cross <= far:
                 fr = free_range(obs, o.pan, self.config, obst)
-                ways.append((o, o.pan, min(o.length, fr - ex.margin_m, far), None))
+                # complete strategy: at least as far as makes a new place (a door beside it)
+                want = o.length if tags is None else max(o.length, near)
+                ways.append((o, o.pan, min(want, fr - ex.margin_m, far), None))
                 continue
             a = o.mid - 0.8 * o.normal  # in front of the gap's middle, on the robot's side
             t = o.mid + 1.2 * o.normal
+            if tags is not None and float(np.hypot(*t)) < near:
+                # complete strategy, a door beside the robot: the target farther through it,
+                # as far as makes a new place (1.05 tau_p from here), at most 3 m past it
+                mn = float(o.mid @ o.normal)
+                s_ = -mn + math.sqrt(max(mn * mn - float(o.mid @ o.mid) + near * near, 0.0))
+                t = o.mid + min(max(s_, 1.2), 3.0) * o.normal
             da, dt = float(np.hypot(*a)), float(np.hypot(*t))
             if not (0.3 <= da <= far and near <= dt <= far):
                 continue
@@ -731,6 +739,7 @@ class Explorer(CompleteStrategy):
             "tries": dict(self.backtrack.tries),
             "via": self._via,
             "reopened": self.backtrack.reopened,
+            "kept": self.backtrack.kept,
             "recenter": self._recenter,
             "seen_targets": sorted([int(a), int(b)] for a, b in self._seen_targets),
             "walls": {str(k): np.asarray(v).tolist() for k, v in sorted(self._walls.items())},
@@ -759,6 +768,7 @@ class Explorer(CompleteStrategy):
         self.backtrack.tries = dict(st.get("tries", {}))
         self._via = st.get("via")
         self.backtrack.reopened = int(st.get("reopened", 0))
+        self.backtrack.kept = st.get("kept")
         self._recenter = st.get("recenter")
         self._seen_targets = {(int(a), int(b)) for a, b in st.get("seen_targets", [])}
         self._frontier = {
