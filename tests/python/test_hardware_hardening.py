@@ -126,6 +126,38 @@ def test_close_repeats_stop_until_the_board_confirms_it(robot):
     assert robot.robot.cmd == (0.0, 0.0)
 
 
+def test_no_drive_reaches_the_board_after_the_shutdown_stop(robot):
+    """A drive from another thread (a ROS timer re-sending cmd_vel) while close() runs: once
+    close() has begun every command the board gets is stop."""
+    c = jcl.JaguarClient("127.0.0.1", robot.jaguar.port, link_timeout=5.0)
+    c.start()
+    assert wait_for(lambda: c.connected, 5.0)
+    done = threading.Event()
+    sent = []
+
+    def keep_driving():
+        while not done.is_set():
+            sent.append(c.drive(0.3, 0.0))
+            time.sleep(0.005)
+
+    t = threading.Thread(target=keep_driving)
+    t.start()
+    try:
+        assert wait_for(lambda: robot.robot.cmd[0] > 0.0, 5.0)
+        t_close = time.monotonic()
+        assert c.close() is True
+        m = len(sent)
+        assert wait_for(lambda: len(sent) > m + 10, 5.0)  # it kept driving after close()
+    finally:
+        done.set()
+        t.join()
+    assert set(sent[m:]) == {(jg.PWM_STOP, jg.PWM_STOP)}  # drive() after close(): stop
+    late = [f for at, f, _ in robot.jaguar.commands if at > t_close]
+    first_stop = late.index(jg.PWM_STOP)
+    assert set(late[first_stop + 1 :]) <= {jg.PWM_STOP}, late[first_stop:]
+    assert robot.robot.cmd == (0.0, 0.0)
+
+
 def test_close_gives_up_after_a_second_without_a_board():
     board = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     board.bind(("127.0.0.1", 0))

@@ -74,6 +74,14 @@ class _BoardClient:
         self.on_odometry = None  # callback(x, y, theta, v, w, stamp)
         self._lock = threading.Lock()
         self._sock: socket.socket | None = None
+        # set once close() begins: drive() then sends stop, so no command from another thread
+        # (a ROS timer, a late callback) can follow the shutdown stop
+        self.closing = False
+        self._cmd_lock = threading.Lock()
+
+    def _closing(self) -> None:
+        with self._cmd_lock:  # a drive() already sending finishes before the stops start
+            self.closing = True
 
 
 class JaguarClient(_BoardClient):
@@ -121,7 +129,8 @@ class JaguarClient(_BoardClient):
 
     def close(self) -> bool:
         """Stop the tracks (confirmed, see the class docstring), then end the thread.
-        Returns whether the board confirmed the stop."""
+        Returns whether the board confirmed the stop. From here on :meth:`drive` sends stop."""
+        self._closing()
         confirmed = self.stop_confirmed(self.stop_wait) if self._sock else False
         if not confirmed and self._sock:
             self.log("warn", f"jaguar stop not confirmed within {self.stop_wait:.1f} s")
@@ -167,10 +176,15 @@ class JaguarClient(_BoardClient):
             self.log("warn", f"jaguar send failed: {e}")
 
     def drive(self, v: float, w: float) -> tuple[int, int]:
-        """Send a clamped PWMCTRLALL drive command; returns the (forward, turn) values sent."""
-        fwd, turn = twist_to_pwm(v, w, self.params)
-        self.watchdog.commanded(fwd != PWM_STOP or turn != PWM_STOP)
-        self._send(pwm_all_packet(drive_channels(fwd, turn)))
+        """Send a clamped PWMCTRLALL drive command; returns the (forward, turn) values sent.
+        Once :meth:`close` has begun: stop."""
+        with self._cmd_lock:
+            if self.closing:
+                self.stop()
+                return PWM_STOP, PWM_STOP
+            fwd, turn = twist_to_pwm(v, w, self.params)
+            self.watchdog.commanded(fwd != PWM_STOP or turn != PWM_STOP)
+            self._send(pwm_all_packet(drive_channels(fwd, turn)))
         return fwd, turn
 
     def stop(self) -> None:
@@ -298,6 +312,7 @@ class MmwClient(_BoardClient):
         self.link.start(lambda: self.link.sessions(self._session, "mmw"))
 
     def close(self) -> None:
+        self._closing()  # from here on drive() sends stop
         self.stop()  # TCP: delivered, or the connection is gone (the board stops on EOF)
         self.link.close(timeout=3.0)
 
@@ -312,9 +327,13 @@ class MmwClient(_BoardClient):
             self.log("warn", f"mmw send failed: {e}")
 
     def drive(self, v: float, w: float):
-        powers = mmw_twist_powers(v, w, self.params)
-        self.watchdog.commanded(powers != (0, 0))
-        self._send(mmw_twist_command(v, w, self.params))
+        with self._cmd_lock:
+            if self.closing:
+                self.stop()
+                return (0, 0)
+            powers = mmw_twist_powers(v, w, self.params)
+            self.watchdog.commanded(powers != (0, 0))
+            self._send(mmw_twist_command(v, w, self.params))
         return powers
 
     def stop(self) -> None:
